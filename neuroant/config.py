@@ -187,7 +187,19 @@ class HomingConfig:
     success_radius_m: float = _f(0.25, "success: reaching this distance from the nest", min=0.0, min_exclusive=True)
     kappa: float = _f(30.0, "von Mises heading noise on homing steps", min=0.0)
     near_max_m: float = _f(4.0, "'near' releases are at most this far", min=0.0)
-    grid_spacing_m: float = _f(0.05, "amplitude-grid spacing for the homing test and heat maps (0 = render every view)", min=0.0)
+    grid_spacing_m: float = _f(0.1, "amplitude-grid spacing for the homing test and heat maps (0 = render every view)", min=0.0)
+    visual_signal: str = _f(
+        "novelty",
+        "what the visual compass minimises over its probes: 'novelty' (r_mbon, the spec's rule) or "
+        "'normalised' (r_mbon / active KCs: the mean KC->MBON weight of the firing KCs)",
+        choices=("novelty", "normalised"),
+    )
+    mbon_noise_sd: float = _f(0.0, "s.d. of Gaussian noise on each probe's r_mbon while homing (MBON rate noise, r_mbon units)", min=0.0)
+    probe_distances_m: list = _f(
+        [1.0, 2.0, 4.0],
+        "visual probe distances while homing; theta_V minimises each direction's signal summed over them "
+        "(the walks' single 0.1 m probe loses the learned gradient in view-to-view KC variation at the test's 1-8 m scale)",
+    )
 
 
 @dataclass
@@ -291,7 +303,7 @@ def _check_scalar(path: str, value: Any, meta: dict) -> None:
 
 
 _PROBABILITY_LISTS = {"p_random", "homing_fraction"}
-_POSITIVE_LISTS = {"max_distance_m", "sigma_m", "planned_factor", "scan_factor", "mean_scans", "distances_m", "rotate_after_walks"}
+_POSITIVE_LISTS = {"max_distance_m", "sigma_m", "planned_factor", "scan_factor", "mean_scans", "distances_m", "rotate_after_walks", "probe_distances_m"}
 _NONNEGATIVE_LISTS = {"kappa"}
 
 

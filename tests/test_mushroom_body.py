@@ -303,3 +303,16 @@ def test_reference_views_familiarity_falls_with_distance(reference_views_path):
     distance = (xy - xy[learned]).norm(dim=1)
     assert torch.corrcoef(torch.stack([drop, distance]))[0, 1] < -0.3
     assert drop[distance < 0.5].mean() > 1.3 * drop[distance > 5].mean()
+
+
+def test_active_kcs_counts_firing_kcs_and_bounds_learned_novelty():
+    mb = MushroomBody(2, torch.Generator().manual_seed(3), n_kc=300)
+    g = torch.Generator().manual_seed(4)
+    r_vpn = torch.rand(2, 5, 81, generator=g) * 0.1
+    dense = mb.dense_w_vpn2kc()
+    expected = ((r_vpn @ dense) > mb.config.kc_threshold).sum(-1).to(r_vpn.dtype)
+    torch.testing.assert_close(mb.active_kcs(r_vpn), expected)
+    torch.testing.assert_close(mb.novelty(r_vpn), expected)  # unlearned: every weight is 1
+    mb.learn(r_vpn[:, 0], torch.ones(2, dtype=torch.bool))
+    assert bool((mb.novelty(r_vpn) <= mb.active_kcs(r_vpn)).all())
+    assert bool((mb.novelty(r_vpn[:, :1]) < mb.active_kcs(r_vpn[:, :1])).all())

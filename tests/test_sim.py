@@ -187,11 +187,12 @@ def test_bad_arguments_are_rejected():
 
 
 def test_homing_test_shapes_and_odour_homing():
-    """Released inside the odour plume, agents climb the gradient home."""
+    """Released inside the odour plume, agents climb the gradient home (vision weighted out)."""
     cfg = ModelConfig().replace(
         homing={"distances_m": [0.3, 0.4], "directions_deg": [0, 120, 240], "max_steps": 60, "step_m": 0.02,
                 "success_radius_m": 0.05},
         lateral_horn={"sigma_m": 0.18},
+        learning_vector={"weight_v_gain": 0.0},
     )
     brain = Brain.build(cfg, 2, torch.Generator().manual_seed(0))
     keys = rng.agent_keys(2, torch.Generator().manual_seed(1))
@@ -205,3 +206,40 @@ def test_homing_test_shapes_and_odour_homing():
     far = cfg.replace(homing={"distances_m": [5.0], "directions_deg": [0, 180], "max_steps": 30})
     res_far = homing_test(mbs, SyntheticEye(), far, keys)
     assert not bool(res_far.success.any())
+
+
+class RadialEye:
+    """Views that change only with the distance from the nest (a radially symmetric world)."""
+
+    def __init__(self) -> None:
+        self.k = torch.arange(81, dtype=torch.float64)
+
+    def amplitudes(self, xy: torch.Tensor) -> torch.Tensor:
+        # a bump of VPN activity that slides along the VPNs with the distance (5 VPNs per metre),
+        # never cut off by the ends, so the number of KCs a view recruits hardly varies
+        centre = 24.0 + 5.0 * xy.norm(dim=-1, keepdim=True).clamp_max(9.0)
+        return 0.06 * torch.exp(-0.5 * ((self.k - centre) / 8.0) ** 2)
+
+
+def test_homing_visual_compass_follows_learned_familiarity():
+    """Agents that learned views around the nest home from 3 m; naive agents do not."""
+    cfg = ModelConfig().replace(
+        homing={"distances_m": [3.0], "directions_deg": [0, 90, 180, 270], "max_steps": 120, "kappa": 30.0},
+        lateral_horn={"sigma_m": 0.05},  # no useful odour at 3 m: the visual compass must do it
+    )
+    eye = RadialEye()
+    brain = Brain.build(cfg, 2, torch.Generator().manual_seed(0))
+    keys = rng.agent_keys(2, torch.Generator().manual_seed(1))
+    naive = brain.mb.clone()
+    learned = brain.mb.clone()
+    radii = torch.linspace(0.0, 1.5, 16, dtype=torch.float64)
+    for _ in range(5):
+        for r in radii:
+            view = eye.amplitudes(torch.tensor([[float(r), 0.0]] * 2, dtype=torch.float64)).to(learned.w_kc2mbon.dtype)
+            learned.learn(view, torch.ones(2, dtype=torch.bool))
+    res = homing_test([naive, learned], eye, cfg, keys)
+    assert float(res.success[:, 1].double().mean()) >= 0.75
+    assert float(res.success[:, 0].double().mean()) <= 0.25
+    # the normalised signal (r_mbon per active KC) homes as well
+    norm = homing_test([learned], eye, cfg.replace(homing={"visual_signal": "normalised"}), keys)
+    assert float(norm.success.double().mean()) >= 0.75

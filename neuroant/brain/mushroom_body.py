@@ -487,6 +487,18 @@ class MushroomBody(nn.Module):
         c = self.config
         return mbon_from_vpn(r, self.wiring, w_single, w_multi, c.kc_threshold, c.surrogate_temperature, self.surrogate)
 
+    def active_kcs(self, r_vpn: torch.Tensor) -> torch.Tensor:
+        """Number of KCs that fire for ``r_vpn (B, [P,] n_vpn)``: ``(B, [P])`` (hard threshold).
+
+        The MBON drive of an unlearned MB (all ``w_kc2mbon`` = 1); ``r_mbon / active_kcs`` is
+        the mean KC->MBON weight of the firing KCs, a familiarity free of how many KCs a view
+        happens to recruit.
+        """
+        r = self._check_r_vpn(r_vpn)
+        w_ones = torch.ones_like(self.w_kc2mbon[:1]).expand_as(self.w_kc2mbon)
+        ones_single, ones_multi = _readout_weights(self.wiring, w_ones)
+        return mbon_from_vpn(r.detach(), self.wiring, ones_single, ones_multi, self.config.kc_threshold)
+
     def learn(self, r_vpn: torch.Tensor, learn_mask: torch.Tensor) -> torch.Tensor:
         """Anti-Hebbian learning of one view per agent ``r_vpn (B, n_vpn)`` where ``learn_mask (B,)``.
 

@@ -26,10 +26,13 @@ class Eye:
         eye_height_m: eye height above the ground.
         grid_spacing_m: 0 renders every view; > 0 uses a cached amplitude grid of that spacing.
         rotation_rad: the world as seen after rotating it about the nest by this angle (CCW).
+        max_tiles: most grid tiles kept (see :class:`~neuroant.vision.AmplitudeGrid`); the
+            default covers ~1,000 m^2 at 0.05 m, enough for the homing test's 1-4 m probes around
+            agents up to ~15 m from the nest; memory grows only as tiles are filled.
     """
 
     def __init__(self, world: World, eye_height_m: float = 0.01, grid_spacing_m: float = 0.0, rotation_rad: float = 0.0,
-                 _shared=None):
+                 max_tiles: int = 16384, _shared=None):
         if not eye_height_m > 0:
             raise ValueError(f"eye_height_m must be > 0, got {eye_height_m}")
         if grid_spacing_m < 0:
@@ -42,13 +45,13 @@ class Eye:
             self._vision, self._grid = _shared
         else:
             self._vision = _VisionEye(world, eye_height_m)  # prepares the world once
-            self._grid = AmplitudeGrid(self._vision, spacing_m=grid_spacing_m) if grid_spacing_m > 0 else None
+            self._grid = AmplitudeGrid(self._vision, spacing_m=grid_spacing_m, max_tiles=max_tiles) if grid_spacing_m > 0 else None
         self.n_views = 0  # views requested so far (for benchmarks)
 
     def rotated(self, rotation_rad: float) -> "Eye":
         """The same eye in the world rotated about the nest by ``rotation_rad`` (shares the cache)."""
         return Eye(self.world, self.eye_height_m, self.grid_spacing_m, self.rotation_rad + rotation_rad,
-                   _shared=(self._vision, self._grid))
+                   max_tiles=self._grid.max_tiles if self._grid is not None else 16384, _shared=(self._vision, self._grid))
 
     def amplitudes(self, xy_m: torch.Tensor) -> torch.Tensor:
         """``(..., 81)`` float64 Zernike amplitudes at ``xy_m (..., 2)``."""

@@ -7,8 +7,18 @@ releases run as one batch.
 
 Our choices (config :class:`neuroant.config.HomingConfig`), and why:
 
-- step 0.05 m (5 U): the test spans 8 m, and 1 cm steps would make it 5x longer without
-  changing the visual compass, which probes at 0.1 m;
+- visual probes at 1, 2 and 4 m in each of the P_V directions, theta_V the direction whose
+  r_mbon summed over the three is lowest (the spec's lowest-novelty rule, at the test's
+  scale). With the walks' single 0.1 m probe, the learned drop in r_mbon between neighbouring
+  probes (~1.5 per 0.1 m after walk 4) is far below how much the number of KCs a view
+  recruits varies from view to view (+-10-20), so the compass points home barely better than
+  chance (mean cosine to the nest 0.05-0.07 at 1-8 m) and ~1% of agents get home at any stage.
+  Summed over 1-4 m the learned gradient adds up while the recruitment variation does not.
+  ``visual_signal='normalised'`` (r_mbon per active KC) removes that variation instead;
+  ``mbon_noise_sd`` adds MBON rate noise;
+- step 0.05 m (5 U): the test spans 8 m; 1 cm steps would make it 5x longer;
+- amplitudes from a 0.1 m grid (0.9% median interpolation error, the change of a ~1 cm move),
+  because the probes reach ~15 m from the nest: a 0.05 m grid needs 4x the renders;
 - a budget of 400 steps (20 m of path, 2.5x the farthest release): enough for a tortuous but
   successful return, short enough that a lost agent stops;
 - success within 0.25 m of the nest: inside the odour plume's reach (sigma 0.18 m), where the
@@ -106,6 +116,8 @@ def homing_test(
     traj = torch.zeros(hc.max_steps + 1, n, R, 2, dtype=torch.float32)
     traj[0] = xy.to(torch.float32)
     angles = probe_angles(lvc.visual_probes).to(dt)
+    probe_m = torch.tensor([float(d) for d in hc.probe_distances_m], dtype=dt)
+    K = probe_m.shape[0]
     P = angles.shape[0]
     sigma = torch.full((n * R,), config.lateral_horn.sigma_m, dtype=dt)
 
@@ -123,14 +135,23 @@ def homing_test(
         ai = active.reshape(-1).nonzero()[:, 0]
         flat_xy = xy.reshape(-1, 2)
         ang = angles[None, :] + (heading.reshape(-1)[ai, None] if lvc.visual_probe_relative else 0.0)
-        pts = torch.cat([flat_xy[ai, None, :], flat_xy[ai, None, :] + lvc.visual_probe_distance_m * _unit(ang)], dim=1)
-        r_vpn = torch.zeros(n * R, P + 1, n_vpn, dtype=mb_dt)
+        # probes (K distances x P directions, distance-major) after the view at the agent
+        offsets = (probe_m[:, None, None, None] * _unit(ang)[None]).transpose(0, 1).reshape(-1, K * P, 2)
+        pts = torch.cat([flat_xy[ai, None, :], flat_xy[ai, None, :] + offsets], dim=1)
+        V = K * P + 1
+        r_vpn = torch.zeros(n * R, V, n_vpn, dtype=mb_dt)
         r_vpn[ai] = eye.amplitudes(pts).clamp_min(0.0).to(mb_dt)
-        r_mbon = mb.novelty(r_vpn.view(n, R * (P + 1), n_vpn)).to(dt).view(n * R, P + 1)
+        r_vpn = r_vpn.view(n, R * V, n_vpn)
+        r_mbon = mb.novelty(r_vpn).to(dt).view(n * R, V)
         gamma = mb.familiarity(r_mbon[:, 0].reshape(n, R)).to(dt).reshape(-1) * lvc.weight_v_gain
         ang_all = torch.zeros(n * R, P, dtype=dt)
         ang_all[ai] = ang
-        theta_v = visual_direction(r_mbon[:, 1:], ang_all).to(dt)
+        compass = r_mbon[:, 1:]
+        if hc.mbon_noise_sd > 0:
+            compass = compass + hc.mbon_noise_sd * rng.normal(walker_keys, rng.counter(0, t + 1, 2), K * P, dtype=dt)
+        if hc.visual_signal == "normalised":
+            compass = compass / mb.active_kcs(r_vpn).to(dt).view(n * R, V)[:, 1:].clamp_min(1.0)
+        theta_v = visual_direction(compass.view(n * R, K, P).sum(1), ang_all).to(dt)
         lh_out = lh(flat_xy, sigma)
         alpha = lh_out.familiarity.to(dt) * lvc.weight_o_gain
         theta_o = lh_out.direction_rad.to(dt)
