@@ -96,6 +96,19 @@ def test_record_shapes_and_start(tiny_run):
     assert (steps[~act] == 0).all()
 
 
+def test_walk_table_reads_the_first_and_last_views(tiny_run):
+    from neuroant.analysis.measures import walk_table
+
+    _, (res, _) = tiny_run
+    rows = walk_table(res.records)
+    first = res.records[0]
+    for b in range(2):
+        row = rows[b]
+        assert row["walk"] == 1 and row["r_mbon_start"] == pytest.approx(float(first.r_mbon[1, b]))
+        assert row["r_mbon_start"] > 0
+    assert all(r["r_mbon_final"] > 0 for r in rows)
+
+
 def test_pirouette_schedule_and_end_rules(tiny_run):
     cfg, (res, _) = tiny_run
     wc = cfg.walks

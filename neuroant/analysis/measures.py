@@ -318,7 +318,7 @@ def walk_table(
     Columns: agent, walk, n_steps, planned_steps, n_scans (pirouettes counted in step_kind),
     max_distance_m, area_m2 (subsampling ``area_subsample(walk)``), tortuosity_rad,
     alpha_odour, beta_pi, gamma_vision (mean normalised weights over the walk's steps),
-    r_mbon_start (t = 0), r_mbon_final (mean over the last ``final_window`` time points),
+    r_mbon_start (the first view, read at the start: time point 1), r_mbon_final (mean over the last ``final_window`` time points),
     success (the walk ended at the nest).
     """
     if len(records) == 0:
@@ -358,7 +358,7 @@ def walk_table(
                     "alpha_odour": float(cw[b, 0]),
                     "beta_pi": float(cw[b, 1]),
                     "gamma_vision": float(cw[b, 2]),
-                    "r_mbon_start": float(r[0, b]),
+                    "r_mbon_start": float(r[min(1, r.shape[0] - 1), b]),
                     "r_mbon_final": float(r_final[b]),
                     "success": bool(success[b]),
                 }

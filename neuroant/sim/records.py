@@ -33,7 +33,8 @@ class WalkRecord:
         weights: ``(T, B, 3)`` normalised cue weights (alpha', beta', gamma') = (odour, PI, vision).
         offset_rad: ``(T, B)`` the combined offset L.
         offset_v_rad: ``(T, B)`` the visual offset L_V.
-        r_mbon: ``(T, B)`` MBON output (novelty) of the view at the agent.
+        r_mbon: ``(T, B)`` MBON output (novelty) of the view read at step ``t`` (at
+            ``xy_m[t - 1]``, before the move); ``r_mbon[0]`` is 0 (no view read yet).
         pi_xy_m: ``(T, B, 2)`` the path integrator's home vector, metres.
         n_steps: ``(B,)`` int, steps actually taken.
         n_scans: ``(B,)`` int, pirouettes made.

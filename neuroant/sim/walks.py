@@ -153,33 +153,36 @@ def learning_walk(
         idx = active.nonzero()[:, 0]
         remaining = planned - t
 
-        # 1. the view at the agent (rendered for walking agents only)
-        r_vpn = torch.zeros(B, config.mushroom_body.n_vpn, dtype=mb_dt)
-        r_vpn[idx] = eye.amplitudes(xy[idx]).clamp_min(0.0).to(mb_dt)
-        r_mbon = brain.mb.novelty(r_vpn).to(dt)
-        lv_state = brain.lv.observe(lv_state, r_mbon, active)
-
-        # 2. pirouettes learn (novelty for this step was read above, before learning)
+        # which step each agent takes depends on the schedule and the dice, not on what it sees
         pirouette = active & is_pirouette(planned, interval, t)
-        if bool(pirouette.any()):
-            brain.mb.learn(r_vpn, pirouette)
         homing = remaining < rho * planned.to(dt)
-
-        # 3. random or Learning-Vector step
         u_rand = rng.uniform(keys, rng.counter(walk, t, _S_RANDOM), 1, dt)[:, 0]
         may_random = torch.ones_like(active) if wc.random_steps_in_homing else ~homing
         random_step = active & ~pirouette & may_random & (u_rand < p_random)
         lv_step = active & ~random_step
         delta = rng.von_mises(keys, rng.counter(walk, t, _S_VM), kappa, dtype=dt)
+        li = lv_step.nonzero()[:, 0]
+        ang = angles_v[None, :] + (heading[li, None] if lvc.visual_probe_relative else 0.0)
+        probes = xy[li, None, :] + lvc.visual_probe_distance_m * _unit(ang)
+        # one render for the views at the walking agents and at the probes of Learning-Vector steps
+        amp = eye.amplitudes(torch.cat([xy[idx], probes.reshape(-1, 2)])).clamp_min(0.0).to(mb_dt)
 
-        # visual nest direction from P_V probes, for agents taking a Learning-Vector step
+        # 1. the view at the agent (walking agents only)
+        r_vpn = torch.zeros(B, config.mushroom_body.n_vpn, dtype=mb_dt)
+        r_vpn[idx] = amp[: idx.shape[0]]
+        r_mbon = brain.mb.novelty(r_vpn).to(dt)
+        lv_state = brain.lv.observe(lv_state, r_mbon, active)
+
+        # 2. pirouettes learn (novelty for this step was read above, before learning)
+        if bool(pirouette.any()):
+            brain.mb.learn(r_vpn, pirouette)
+
+        # 3. random or Learning-Vector step; the visual nest direction from P_V probes (after
+        # this step's learning) for agents taking a Learning-Vector step
         theta_v = torch.zeros(B, dtype=dt)
-        if bool(lv_step.any()):
-            li = lv_step.nonzero()[:, 0]
-            ang = angles_v[None, :] + (heading[li, None] if lvc.visual_probe_relative else 0.0)
-            probes = xy[li, None, :] + lvc.visual_probe_distance_m * _unit(ang)
+        if li.shape[0]:
             r_vpn_p = torch.zeros(B, ang.shape[1], config.mushroom_body.n_vpn, dtype=mb_dt)
-            r_vpn_p[li] = eye.amplitudes(probes).clamp_min(0.0).to(mb_dt)
+            r_vpn_p[li] = amp[idx.shape[0] :].view(li.shape[0], ang.shape[1], -1)
             r_mbon_p = brain.mb.novelty(r_vpn_p).to(dt)
             ang_all = torch.zeros(B, ang.shape[1], dtype=dt)
             ang_all[li] = ang
