@@ -17,9 +17,6 @@
 # world file (e.g. `../shared/worlds/World.mat`, the paper's world), else the built-in world is used.
 
 # %%
-import os
-from pathlib import Path
-
 import numpy as np
 import torch
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -28,25 +25,11 @@ from matplotlib.figure import Figure
 from neuroant.analysis import figures as fig
 from neuroant.analysis import measures as ms
 from neuroant.config import ModelConfig
-from neuroant.sim.eye import Eye
+from neuroant.notebook import notebook_session
 from neuroant.sim.walks import run_learning_walks
 from neuroant.vision import render_sky, zernike_amplitudes
-from neuroant.world import World, default_world
 
-QUICK = os.environ.get("NEUROANT_QUICK") == "1"
-OUT = Path(os.environ.get("NEUROANT_NOTEBOOK_OUT", "notebook_output")) / "01_quick_start"
-OUT.mkdir(parents=True, exist_ok=True)
-torch.set_num_threads(1)
-
-
-def show(path):
-    """Display a saved figure inline in Jupyter; print its path when run as a script."""
-    try:
-        from IPython.display import Image, display
-
-        display(Image(filename=str(path)))
-    except ImportError:
-        print("figure:", path)
+nb = notebook_session("01_quick_start")  # reads NEUROANT_QUICK, NEUROANT_WORLD, NEUROANT_NOTEBOOK_OUT
 
 
 # %% [markdown]
@@ -55,8 +38,7 @@ def show(path):
 # `World.load` reads `.mat` (the reference format), `.npz` and meshes.
 
 # %%
-world_path = os.environ.get("NEUROANT_WORLD")
-world = World.load(world_path) if world_path else default_world()
+world = nb.world
 stats = world.describe()
 print(f"{stats.n_triangles} triangles, {stats.n_objects} objects ({stats.n_trees} trees, {stats.n_bushes} bushes), "
       f"nearest vertex {stats.distance_m[0]:.1f} m from the nest")
@@ -80,8 +62,8 @@ ax2.bar(np.arange(amp.size), amp, width=1.0)
 ax2.set_yscale("log")
 ax2.set_xlabel("Zernike coefficient (n outer, m inner)")
 ax2.set_title("81 amplitudes |Z_nm| = the VPN input")
-f.savefig(OUT / "view.png", dpi=120)
-show(OUT / "view.png")
+f.savefig(nb.out / "view.png", dpi=120)
+nb.show(nb.out / "view.png")
 
 # %% [markdown]
 # ## One agent's first learning walk
@@ -91,10 +73,10 @@ show(OUT / "view.png")
 
 # %%
 cfg = ModelConfig().replace(walks={"n_walks": 1})
-if QUICK:  # a short first walk
+if nb.quick:  # a short first walk
     cfg = cfg.replace(walks={"first_planned_steps": 30, "first_scan_interval": 8})
-eye = Eye(world, eye_height_m=cfg.vision.eye_height_m, grid_spacing_m=cfg.vision.grid_spacing_m)
+eye = nb.eye(cfg)
 result, brain = run_learning_walks(cfg, eye, n_agents=1, seed=0)
 row = ms.walk_table(result.records)[0]
 print({k: (round(v, 3) if isinstance(v, float) else v) for k, v in row.items()})
-show(fig.plot_trajectories(result.records, OUT / "first_walk.png"))
+nb.show(fig.plot_trajectories(result.records, nb.out / "first_walk.png"))

@@ -18,8 +18,6 @@
 
 # %%
 import math
-import os
-from pathlib import Path
 
 import torch
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -29,26 +27,10 @@ from neuroant.analysis import surrogates as sg
 from neuroant.analysis.targets import load_targets
 from neuroant.brain import LearningVector
 from neuroant.brain.learning_vector import LVInputs
-from neuroant.config import ModelConfig
-from neuroant.reproduce import QUICK_OVERRIDES
-from neuroant.sim.eye import Eye
+from neuroant.notebook import notebook_session
 from neuroant.sim.walks import run_learning_walks
-from neuroant.world import World, default_world
 
-QUICK = os.environ.get("NEUROANT_QUICK") == "1"
-OUT = Path(os.environ.get("NEUROANT_NOTEBOOK_OUT", "notebook_output")) / "07_fitting"
-OUT.mkdir(parents=True, exist_ok=True)
-torch.set_num_threads(1)
-
-
-def show(path):
-    """Display a saved figure inline in Jupyter; print its path when run as a script."""
-    try:
-        from IPython.display import Image, display
-
-        display(Image(filename=str(path)))
-    except ImportError:
-        print("figure:", path)
+nb = notebook_session("07_fitting")  # reads NEUROANT_QUICK, NEUROANT_WORLD, NEUROANT_NOTEBOOK_OUT
 
 
 # %% [markdown]
@@ -64,13 +46,8 @@ for row in targets.rows():
 # ## Surrogates against the exact measures, on simulated walks
 
 # %%
-world_path = os.environ.get("NEUROANT_WORLD")
-world = World.load(world_path) if world_path else default_world()
-cfg = ModelConfig()
-if QUICK:  # two walks, the first a short one
-    cfg = cfg.replace(**QUICK_OVERRIDES).replace(walks={"first_planned_steps": 30, "first_scan_interval": 8})
-eye = Eye(world, eye_height_m=cfg.vision.eye_height_m, grid_spacing_m=cfg.vision.grid_spacing_m)
-result, _ = run_learning_walks(cfg, eye, 2 if QUICK else 10, seed=0, progress=not QUICK)
+cfg = nb.config()  # the paper's configuration; when quick, 2 walks, the first a short one
+result, _ = run_learning_walks(cfg, nb.eye(cfg), nb.n_agents, seed=0, progress=nb.progress)
 gaps = sg.surrogate_gaps(result.records)
 for g in gaps:
     print({k: (round(v, 4) if isinstance(v, float) else v) for k, v in g.items()})
@@ -97,8 +74,8 @@ ax.set_xlabel("step")
 ax.set_ylabel("distance (m)")
 ax2.set_ylabel("gradient")
 ax.set_title(f"agent 0, LW{len(result.records)}: soft max {float(soft[0].detach()):.3f} m vs exact {d[:n].max():.3f} m")
-f.savefig(OUT / "soft_max_gradient.png", dpi=120)
-show(OUT / "soft_max_gradient.png")
+f.savefig(nb.out / "soft_max_gradient.png", dpi=120)
+nb.show(nb.out / "soft_max_gradient.png")
 
 # %% [markdown]
 # ## Gradients of the Learning-Vector layer

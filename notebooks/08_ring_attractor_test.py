@@ -19,28 +19,11 @@
 # `neuroant ringtest --world ../shared/worlds/World.mat --agents 10`.
 
 # %%
-import os
-from pathlib import Path
-
-import torch
-
 from neuroant import ringtest as rt
 from neuroant.config import ModelConfig
+from neuroant.notebook import notebook_session
 
-QUICK = os.environ.get("NEUROANT_QUICK") == "1"
-OUT = Path(os.environ.get("NEUROANT_NOTEBOOK_OUT", "notebook_output")) / "08_ringtest"
-OUT.mkdir(parents=True, exist_ok=True)
-torch.set_num_threads(1)
-
-
-def show(path):
-    """Display a saved figure inline in Jupyter; print its path when run as a script."""
-    try:
-        from IPython.display import Image, display
-
-        display(Image(filename=str(path)))
-    except ImportError:
-        print("figure:", path)
+nb = notebook_session("08_ringtest")  # reads NEUROANT_QUICK, NEUROANT_WORLD, NEUROANT_NOTEBOOK_OUT
 
 
 # %% [markdown]
@@ -51,7 +34,7 @@ static = rt.static_sweep(step_deg=5.0)
 for s in static["summary"]:
     print(f"{s['ratio']:g}:1  max |error| up to 90 deg {s['max_abs_error_deg_upto_90']:.2f} deg, "
           f"winner-take-all from {s['halfway_from_deg']} deg")
-show(rt.plot_static_sweep(static, OUT / "static_sweep.png"))
+nb.show(rt.plot_static_sweep(static, nb.out / "static_sweep.png"))
 
 # %% [markdown]
 # ## The whole experiment
@@ -59,21 +42,21 @@ show(rt.plot_static_sweep(static, OUT / "static_sweep.png"))
 
 # %%
 config_path = None
-if QUICK:  # two short walks and a tiny homing test
-    config_path = OUT / "quick.toml"
+if nb.quick:  # two short walks and a tiny homing test
+    config_path = nb.out / "quick.toml"
     ModelConfig().replace(walks={"n_walks": 2, "first_planned_steps": 20, "first_scan_interval": 6},
                           homing={"distances_m": [1], "directions_deg": [0, 180], "max_steps": 15,
                                   "grid_spacing_m": 0.0}).save(config_path)
-run_dir = OUT / ("run_quick" if QUICK else "run")
-m = rt.run_ringtest(run_dir, world=os.environ.get("NEUROANT_WORLD"), n_agents=2 if QUICK else 10,
-                    config_path=config_path, rotations_deg=[90.0] if QUICK else None, progress=not QUICK, resume=True)
+run_dir = nb.out / ("run_quick" if nb.quick else "run")
+m = rt.run_ringtest(run_dir, world=nb.world_path, n_agents=nb.n_agents, config_path=config_path,
+                    rotations_deg=[90.0] if nb.quick else None, progress=nb.progress, resume=True)
 print("winner-take-all threshold:", m["static"]["wta_threshold_deg"], "deg")
 a = m["steps"]["all"]
 print(f"step-level |Δθ_LV| over {a['n_steps']} steps: median {a['median_deg']:.2f} deg, 90th percentile {a['p90_deg']:.2f} deg")
 for k, v in m["equivalence"]["verdicts"].items():
     print(f"TOST {k}: equivalent in {v['equivalent_walks']}/{v['tested_walks']} walks")
 for key in ("steps", "equivalence", "predictions"):
-    show(run_dir / m["figures"][key])
+    nb.show(run_dir / m["figures"][key])
 best = min((r for r in m["predictions"]["rows"] if r["n_paired"]), key=lambda r: r["n_paired"], default=None)
 if best is not None:
     print(f"smallest experiment: {best['condition']}, {best['measure']} in LW{best['walk']}: d = {best['d_paired']:.2f}, "
