@@ -255,7 +255,7 @@ def test_grid_is_bilinear_and_differentiable(world):
     assert grid.n_tiles <= 2 and torch.equal(grid(far), before)
 
 
-# --- optional torch.compile path --------------------------------------------------------------
+# --- optional torch.compile path (torch backend only) -------------------------------------------
 # Compiling takes ~8 s (warm inductor cache) to ~40-80 s (cold), too slow for this suite:
 # compiled vs eager agreement is checked by ``python -m neuroant.bench vision --compile``.
 
@@ -270,9 +270,9 @@ def _failing_compile(*args, **kwargs):
 def test_compile_failure_falls_back_to_eager(monkeypatch):
     world = World(torch.cat([_wall(10.0, 5.5, 20.5), _wall(-3.0, 40.0, 10.0)]))
     xy = torch.tensor([[0.0, 0.0], [0.5, -0.2], [-1.0, 0.3]])
-    expected = Eye(world).amplitudes(xy)
+    expected = Eye(world, backend="torch").amplitudes(xy)
     monkeypatch.setattr(torch, "compile", _failing_compile)  # fails at the first call
-    eye = Eye(world, compile=True)
+    eye = Eye(world, compile=True, backend="torch")
     with pytest.warns(RuntimeWarning, match="eager"):
         amp = eye.amplitudes(xy)
     assert torch.equal(amp, expected)
@@ -283,7 +283,7 @@ def test_compile_failure_falls_back_to_eager(monkeypatch):
 
     monkeypatch.setattr(torch, "compile", raising)  # fails at construction
     with pytest.warns(RuntimeWarning, match="eager"):
-        eye = Eye(world, compile=True)
+        eye = Eye(world, compile=True, backend="torch")
     assert torch.equal(eye.amplitudes(xy), expected)
     with pytest.raises(VisionInputError, match="compile"):
         AmplitudeGrid(eye, 0.02, compile=True)

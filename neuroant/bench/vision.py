@@ -1,13 +1,16 @@
 """Vision benchmark: views/s of render + Zernike amplitudes, and the amplitude-grid error.
 
 ``python -m neuroant.bench vision [--world PATH] [--batches 1,64,512] [--runs 5] [--threads 2]
-[--grid-error] [--compile]``. Positions are uniform within 3 m of the nest (the learning-walk
-area), seeded. Each figure is the median of ``--runs`` timed runs after one warm-up run; the
-CPU time per view is printed too, because the machine is shared and wall time is noisy.
+[--backend auto|c|torch] [--grid-error] [--compile]``. Positions are uniform within 3 m of the
+nest (the learning-walk area), seeded. Each figure is the median of ``--runs`` timed runs after
+one warm-up run; the CPU time per view is printed too, because the machine is shared and wall
+time is noisy. ``--backend`` picks the renderer (default ``auto``: the C kernel if it builds);
+the one that ran is printed.
 
-``--compile`` also builds ``Eye(world, compile=True)``, prints its first-call (compile) time
-separately (cold or warm depending on inductor's on-disk cache, ``TORCHINDUCTOR_CACHE_DIR``),
-checks its amplitudes against eager, and times eager and compiled back to back per batch.
+``--compile`` also builds ``Eye(world, compile=True, backend="torch")``, prints its first-call
+(compile) time separately (cold or warm depending on inductor's on-disk cache,
+``TORCHINDUCTOR_CACHE_DIR``), checks its amplitudes against eager, and times eager and compiled
+back to back per batch.
 """
 
 from __future__ import annotations
@@ -60,7 +63,7 @@ def _compare_compiled(world, eye, batches: list[int], runs: int) -> None:
     """Compile time, agreement with eager, and eager vs compiled views/s (interleaved runs)."""
     from neuroant.vision import Eye
 
-    compiled = Eye(world, compile=True)
+    compiled = Eye(world, compile=True, backend="torch")
     xy = _positions(64, 3.0, seed=64)
     t = time.perf_counter()
     amp = compiled.amplitudes(xy)
@@ -95,13 +98,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--batches", default="1,64,512", help="comma-separated batch sizes")
     p.add_argument("--runs", type=int, default=5, help="timed runs per figure (median)")
     p.add_argument("--threads", type=int, default=2, help="torch.set_num_threads")
+    p.add_argument("--backend", choices=("auto", "c", "torch"), default="auto", help="renderer (default auto)")
     p.add_argument("--grid-error", action="store_true", help="also measure AmplitudeGrid error vs direct")
     p.add_argument("--compile", action="store_true", help="also time Eye(world, compile=True)")
     args = p.parse_args(argv)
     torch.set_num_threads(args.threads)
     world, source = _load_world(args.world)
-    eye = Eye(world)
+    eye = Eye(world, backend=args.backend)
     print(f"world: {source} ({world.triangles.shape[0]} triangles); threads: {args.threads}; runs: {args.runs}")
+    print(f"backend: {eye.backend} ran (--backend {args.backend}; Eye's default is auto: the C kernel if it builds)")
     print("render + 81 Zernike amplitudes (Eye.amplitudes), positions within 3 m of the nest")
     best = 0.0
     for b in [int(s) for s in args.batches.split(",")]:
@@ -114,7 +119,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  batch {b:5d}: {b / wall:8.0f} views/s sky mask only ({1e6 * cpu / b:7.0f} us CPU/view)")
     print(f"best render + amplitudes: {best:.0f} views/s")
     if args.compile:
-        _compare_compiled(world, eye, [int(s) for s in args.batches.split(",")], args.runs)
+        eager = eye if eye.backend == "torch" else Eye(world, backend="torch")  # compiled vs eager torch
+        _compare_compiled(world, eager, [int(s) for s in args.batches.split(",")], args.runs)
 
     grid = AmplitudeGrid(eye, 0.02)
     xy = _positions(512, 0.3, seed=7)

@@ -54,11 +54,15 @@ class Eye:
                    max_tiles=self._grid.max_tiles if self._grid is not None else 16384, _shared=(self._vision, self._grid))
 
     def amplitudes(self, xy_m: torch.Tensor) -> torch.Tensor:
-        """``(..., 81)`` float64 Zernike amplitudes at ``xy_m (..., 2)``."""
+        """``(..., 81)`` float32 Zernike amplitudes at ``xy_m (..., 2)`` (the renderer's precision).
+
+        Float32 because both sources compute in it: a float64 copy would only cost memory
+        bandwidth in the hot loops, which convert to the mushroom body's dtype anyway.
+        """
         shape = xy_m.shape[:-1]
         flat = xy_m.reshape(-1, 2).to(torch.float64)
         if flat.shape[0] == 0:
-            return torch.zeros(*shape, 81, dtype=torch.float64)
+            return torch.zeros(*shape, 81, dtype=torch.float32)
         if self.rotation_rad != 0.0:
             c, s = math.cos(-self.rotation_rad), math.sin(-self.rotation_rad)
             flat = torch.stack([c * flat[:, 0] - s * flat[:, 1], s * flat[:, 0] + c * flat[:, 1]], dim=1)
@@ -67,4 +71,4 @@ class Eye:
             amp = self._grid(flat)
         else:
             amp = self._vision.amplitudes(flat)
-        return amp.to(torch.float64).reshape(*shape, -1)
+        return amp.to(torch.float32).reshape(*shape, -1)

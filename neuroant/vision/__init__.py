@@ -1,7 +1,10 @@
 """Batched panoramic sky-mask renderer and Zernike-moment encoder.
 
-- :class:`Eye` -- a world prepared once; ``.sky``, ``.amplitudes``, ``.moments`` per batch
-  (``compile=True``: opt-in ``torch.compile`` of the renderer's per-piece stage).
+- :class:`Eye` -- a world prepared once; ``.sky``, ``.amplitudes``, ``.moments`` per batch.
+  ``backend="auto"`` (default) renders with a C kernel built on first use
+  (:mod:`neuroant.vision.kernel`; ~5x faster), else with torch after a warning;
+  ``NEUROANT_VISION_BACKEND=torch`` forces torch (``compile=True``: opt-in ``torch.compile`` of
+  its per-piece stage).
 - :func:`render_sky` -- (B, 105, 360) sky masks, faithful to the reference's matplotlib raster.
 - :func:`zernike_amplitudes` -- (B, 81) heading-free Zernike amplitudes (the 81 VPN inputs).
 - :func:`zernike_moments` -- complex moments for a heading, reference phase convention.
@@ -9,7 +12,8 @@
 - :class:`AmplitudeGrid` -- lazily tabulated, bilinearly interpolated amplitudes (differentiable in xy).
 
 Many medium-sized tensor ops: on a CPU shared with other busy processes, torch's multi-threaded
-ops stall badly (10x); ``torch.set_num_threads(1)`` is then the faster setting.
+ops stall badly (10x); ``torch.set_num_threads(1)`` is then the faster setting. The C kernel
+runs on ``torch.get_num_threads()`` threads of its own.
 """
 
 from neuroant.vision.eye import Eye, render_sky, zernike_amplitudes, zernike_moments

@@ -1,7 +1,9 @@
 """The ant's eye: sky masks and Zernike encodings of views in a world (the public API).
 
 :class:`Eye` prepares a world once (culling, float32 vertex-major coordinates, encoder
-tables) and renders or encodes batches of views; the module functions are one-shot wrappers.
+tables) and renders or encodes batches of views with the C kernel (:mod:`neuroant.vision.kernel`)
+or the pure-torch renderer (:mod:`neuroant.vision.render`); the module functions are one-shot
+wrappers.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from neuroant.vision.geometry import (
     check_positions,
     check_world,
 )
+from neuroant.vision.kernel import RasterKernel, load_kernel, resolve_backend
 from neuroant.vision.render import Stages, coverage_chunks, prepare_vertices, sky_mask
 from neuroant.vision.zernike import check_n_max, encode_coverage, zernike_orders
 
@@ -31,9 +34,14 @@ class Eye:
             :class:`~neuroant.vision.geometry.PanoramaSpec`); defaults are the reference's
             1 deg/pixel, -15..90 deg, 360 deg. Zernike encodings need the full 360 deg.
         n_max: highest Zernike order (16: 81 coefficients).
-        compile: opt-in ``torch.compile`` of the renderer's per-piece stage (~1.25x; first call
-            compiles, ~8 s warm cache to ~40-80 s cold; falls back to eager with a warning; see
-            :class:`~neuroant.vision.render.Stages`).
+        compile: torch backend only (ignored by the C one): opt-in ``torch.compile`` of the
+            renderer's per-piece stage (~1.25x; first call compiles, ~8 s warm cache to ~40-80 s
+            cold; falls back to eager with a warning; see :class:`~neuroant.vision.render.Stages`).
+        backend: ``"auto"`` (default: ``$NEUROANT_VISION_BACKEND`` if set, else the C kernel,
+            else torch after a RuntimeWarning), ``"c"`` (raises
+            :class:`~neuroant.vision.kernel.KernelUnavailableError` if it cannot be built) or
+            ``"torch"``. Both give the same coverage counts up to atan2 rounding (see
+            :mod:`neuroant.vision.kernel`); :attr:`backend` says which one runs.
     """
 
     def __init__(
@@ -47,13 +55,16 @@ class Eye:
         az_fov_deg: float = 360.0,
         n_max: int = 16,
         compile: bool = False,
+        backend: str = "auto",
     ) -> None:
-        self._stages = Stages(compile)
         self.spec = PanoramaSpec(deg_per_px, el_min_deg, el_max_deg, az_fov_deg)
         self.eye_height_m = check_eye_height(eye_height_m)
         self.n_max = check_n_max(n_max)
         self._verts = prepare_vertices(check_world(world), self.eye_height_m)
         self._m = zernike_orders(self.n_max)[1].to(torch.float32)
+        self.backend = resolve_backend(backend)
+        self._stages = Stages(compile and self.backend == "torch")
+        self._raster = RasterKernel(load_kernel(), self._verts, self.spec) if self.backend == "c" else None
 
     @property
     def n_coefficients(self) -> int:
@@ -68,7 +79,7 @@ class Eye:
         check_positions(xy)
         check_heading(heading_rad, xy.shape[0])
         sky = torch.empty(xy.shape[0], self.spec.n_rows, self.spec.n_cols, dtype=torch.bool)
-        for views, cov in coverage_chunks(self._verts, xy, heading_rad, self.spec, self._stages):
+        for views, cov in self._coverage_chunks(xy, heading_rad):
             sky[views] = sky_mask(cov, self.spec)
         return sky
 
@@ -87,12 +98,21 @@ class Eye:
         if heading_rad is not None:
             check_heading(heading_rad, xy.shape[0])
         z = torch.empty(xy.shape[0], self.n_coefficients, dtype=torch.complex64)
-        for views, cov in coverage_chunks(self._verts, xy, None, self.spec, self._stages):
+        for views, cov in self._coverage_chunks(xy, None):
             z[views] = encode_coverage(cov, self.spec, self.n_max)
         if heading_rad is None:
             return z
-        angle = self._m[None, :] * -heading_rad.detach().to(torch.float32)[:, None]
-        return z * torch.polar(torch.ones_like(angle), angle)
+        # Separate real ops: torch's complex multiply and float32 cos/sin round differently in
+        # their vectorised and scalar (tail) loops, which made a view's moments depend on the
+        # batch; cos/sin in float64 rounded to float32 agree between the two.
+        angle = self._m.double()[None, :] * -heading_rad.detach().to(torch.float64)[:, None]
+        cos, sin = torch.cos(angle).to(torch.float32), torch.sin(angle).to(torch.float32)
+        return torch.complex(z.real * cos - z.imag * sin, z.real * sin + z.imag * cos)
+
+    def _coverage_chunks(self, xy: torch.Tensor, heading_rad: torch.Tensor | None):
+        if self._raster is not None:
+            return self._raster.coverage_chunks(xy, heading_rad)
+        return coverage_chunks(self._verts, xy, heading_rad, self.spec, self._stages)
 
     def _need_full_turn(self) -> None:
         if self.spec.az_fov_deg != 360.0:

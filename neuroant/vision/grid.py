@@ -45,9 +45,10 @@ class AmplitudeGrid:
         tile_nodes: nodes per tile side (a tile is computed in one batch of tile_nodes**2 views).
         max_tiles: tiles kept (least recently used evicted); memory is
             ``max_tiles * tile_nodes**2 * 81 * 4`` bytes (42 MB for the defaults).
-        compile: build the Eye with ``compile=True`` (``torch.compile`` of the renderer's
-            per-piece stage, see :class:`~neuroant.vision.render.Stages`): faster tile fills
-            (~1.25x) after a one-off compile of ~8 s (warm inductor cache) to ~40-80 s (cold).
+        compile: build the Eye with ``compile=True`` (torch backend only: ``torch.compile`` of
+            the renderer's per-piece stage, see :class:`~neuroant.vision.render.Stages`).
+        backend: the Eye's renderer, ``"auto"`` (default: the C kernel if it builds), ``"c"``
+            or ``"torch"`` (see :class:`Eye`).
     """
 
     def __init__(
@@ -59,15 +60,16 @@ class AmplitudeGrid:
         tile_nodes: int = 8,
         max_tiles: int = 2048,
         compile: bool = False,
+        backend: str = "auto",
     ) -> None:
         if isinstance(world, Eye):
-            if eye_height_m is not None or compile:
+            if eye_height_m is not None or compile or backend != "auto":
                 raise VisionInputError(
-                    "eye_height_m and compile must be unset when an Eye is given (the Eye has its own)"
+                    "eye_height_m, compile and backend must be unset when an Eye is given (the Eye has its own)"
                 )
             eye = world
         else:
-            eye = Eye(world, 0.01 if eye_height_m is None else eye_height_m, compile=compile)
+            eye = Eye(world, 0.01 if eye_height_m is None else eye_height_m, compile=compile, backend=backend)
         if not (math.isfinite(spacing_m) and spacing_m > 0):
             raise VisionInputError(f"spacing_m must be finite and > 0, got {spacing_m}")
         if not (isinstance(tile_nodes, int) and tile_nodes >= 2):
@@ -115,14 +117,15 @@ class AmplitudeGrid:
             )
         slot_of_key = self._ensure(keys)
         slot = slot_of_key[inverse].view(-1, 4)
-        vals = self._values[slot, local[..., 0], local[..., 1]]  # (B, 4, K)
+        # one flat row index per corner: index_select on rows is far faster than 3-d indexing
+        row = (slot * k + local[..., 0]) * k + local[..., 1]
+        n_coef = self._values.shape[-1]
+        vals = self._values.view(-1, n_coef).index_select(0, row.view(-1)).view(-1, 4, n_coef)
         fx, fy = frac[:, 0:1], frac[:, 1:2]
-        return (
-            vals[:, 0] * ((1 - fx) * (1 - fy))
-            + vals[:, 1] * (fx * (1 - fy))
-            + vals[:, 2] * ((1 - fx) * fy)
-            + vals[:, 3] * (fx * fy)
-        )
+        out = vals[:, 0] * ((1 - fx) * (1 - fy))
+        out = out.addcmul(vals[:, 1], fx * (1 - fy))
+        out = out.addcmul(vals[:, 2], (1 - fx) * fy)
+        return out.addcmul(vals[:, 3], fx * fy)
 
     def _ensure(self, keys: torch.Tensor) -> torch.Tensor:
         """Slots (U,) of the tiles ``keys`` (U, 2), computing the missing ones in one batch."""

@@ -20,6 +20,8 @@ counter-clockwise pieces compute areas. Elementwise work avoids bool tensors and
 over size-3 dimensions: both are slow on CPU.
 The per-triangle and per-piece stages are pure functions; :class:`Stages` can
 ``torch.compile`` the per-piece one (opt-in: the compile takes ~8 s warm to ~40-80 s cold).
+``_raster.c`` (:mod:`neuroant.vision.kernel`) is this renderer op for op in C, the default
+backend of :class:`~neuroant.vision.Eye`: keep the two in step.
 """
 
 from __future__ import annotations

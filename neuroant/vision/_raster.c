@@ -1,0 +1,396 @@
+/* Coverage counts of panoramic sky masks: the C twin of render.py's torch renderer.
+ *
+ * Same geometry and Agg winding rule as render.py (read its module docstring), op for op in
+ * float32 so that the two backends agree to the last bit wherever their atan2/atan do: those
+ * are evaluated here in double and rounded to float (torch uses SLEEF's, within 1 ulp).
+ * Built without FMA contraction (-ffp-contract=off) and without -ffast-math, results do not
+ * depend on the machine or on the vector width the compiler picks.
+ *
+ * Per view, in loops the compiler vectorises: vertex angles (over unique vertices), per-triangle
+ * geometry, and the row range of each (triangle, column) piece as two indices into a
+ * row-difference array (the first two columns of every triangle straight from the per-triangle
+ * arrays, further ones gathered into blocks); a scalar loop scatters the runs, a cumulative sum
+ * over rows gives the counts.
+ *
+ * Plain C99, no Python headers. One call renders a range of views; disjoint ranges may run on
+ * concurrent threads (scratch is allocated per call, nothing is shared but the inputs).
+ */
+
+#include <float.h>
+#include <math.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+#ifndef M_PI
+#define M_PI 3.14159265358979323846
+#endif
+
+/* The vectorised loops get wider vectors where the CPU has them (IEEE ops without FMA
+ * contraction give the same bits at any width). */
+#if !defined(VECTOR_CLONES) && defined(__x86_64__) && defined(__has_attribute)
+#if __has_attribute(target_clones)
+#define VECTOR_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
+#endif
+#endif
+#ifndef VECTOR_CLONES
+#define VECTOR_CLONES
+#endif
+
+/* Pieces per block: a block (~22 KB) stays in L1. */
+#define BLOCK 512
+
+/* Empty runs go to one of these slots past the difference array (branch-free adds; several
+ * slots so that consecutive ones do not wait on each other). */
+#define TRASH 8
+
+typedef struct {
+    int32_t n_cols, n_circle, n_sky;
+    float px_per_rad, row_top, min_area_cw, min_area_ccw;
+} Grid;
+
+static inline float min2(float a, float b) { return b < a ? b : a; }
+static inline float max2(float a, float b) { return b > a ? b : a; }
+
+/* atan2(y, x) in double, ~3e-14 relative error: rounded to float it is almost always the
+ * correctly rounded float atan2. Branch-free so that the vertex loop vectorises. */
+static inline double atan2_d(double y, double x) {
+    const double ax = fabs(x), ay = fabs(y);
+    const double hi = ax > ay ? ax : ay, lo = ax > ay ? ay : ax;
+    /* Reduce to |t| <= tan(pi/8): atan(lo/hi) = pi/4 + atan((lo - hi) / (lo + hi)). */
+    const int big = lo > 0.41421356237309503 * hi;
+    const double num = big ? lo - hi : lo;
+    const double den = big ? lo + hi : (hi > 0.0 ? hi : 1.0);
+    const double t = num / den, z = t * t;
+    /* atan(t) / t on z in [0, tan(pi/8)^2]: least squares on Chebyshev nodes (error 3e-14). */
+    double p = 0.03070148256052621;
+    p = p * z - 0.0587719075156761;
+    p = p * z + 0.07564454064121584;
+    p = p * z - 0.09078501357760814;
+    p = p * z + 0.11110393867445481;
+    p = p * z - 0.14285690810832605;
+    p = p * z + 0.19999999613239236;
+    p = p * z - 0.3333333333087211;
+    p = p * z + 0.9999999999999749;
+    double r = t * p + (big ? 0.25 * M_PI : 0.0);
+    r = ay > ax ? 0.5 * M_PI - r : r;
+    r = copysign(1.0, x) < 0.0 ? M_PI - r : r; /* not signbit(): this vectorises */
+    return copysign(r, y);
+}
+
+/* Vertex pixel coordinates for one eye position (heading 0): px columns (right), py rows
+ * (down), as render.py's _triangle_stage. */
+VECTOR_CLONES
+static void vertex_pixels(const float *restrict vx, const float *restrict vy, const float *restrict vdz,
+                          int64_t n_vert, float ex, float ey, const Grid *g, float *restrict px,
+                          float *restrict py) {
+    const float k = g->px_per_rad, neg_k = -g->px_per_rad, row_top = g->row_top;
+    const float half_cols = 0.5f * (float)g->n_cols, tiny = (float)1e-12;
+    for (int64_t v = 0; v < n_vert; v++) {
+        const float dx = vx[v] - ex, dy = vy[v] - ey;
+        const float az = (float)atan2_d((double)dy, (double)dx);
+        float dist = sqrtf(dx * dx + dy * dy);
+        dist = dist > tiny ? dist : tiny;
+        const float el = (float)atan2_d((double)(vdz[v] / dist), 1.0);
+        px[v] = az * k + half_cols;
+        py[v] = el * neg_k + row_top;
+    }
+}
+
+/* fmodf(a, b) for b > 0 and |a| < 2^27, branch-free (vectorises): in double, n b is exact and
+ * so is a - n b; the rounded quotient can only overshoot by one. */
+static inline float fmod_exact(float a, float b) {
+    const double ad = (double)a, bd = (double)b;
+    double r = ad - trunc(ad / bd) * bd;
+    r = (ad >= 0.0) & (r < 0.0) ? r + bd : r;
+    r = (ad < 0.0) & (r > 0.0) ? r - bd : r;
+    return (float)r;
+}
+
+/* Columns relative to a heading: azimuth in [-pi, pi) exactly as torch's remainder gives it. */
+VECTOR_CLONES
+static void heading_columns(const float *restrict vx, const float *restrict vy, int64_t n_vert, float ex,
+                            float ey, float heading, const Grid *g, float *restrict px) {
+    const float pi = (float)M_PI, two_pi = (float)(2.0 * M_PI);
+    const float k = g->px_per_rad, half_cols = 0.5f * (float)g->n_cols;
+    if (fabsf(heading) < 0x1p26f) {
+        for (int64_t v = 0; v < n_vert; v++) {
+            const float a = (float)atan2_d((double)(vy[v] - ey), (double)(vx[v] - ex)) - heading + pi;
+            const float m = fmod_exact(a, two_pi);
+            px[v] = ((m < 0.0f ? m + two_pi : m) - pi) * k + half_cols;
+        }
+    } else {
+        for (int64_t v = 0; v < n_vert; v++) {
+            const float a = (float)atan2_d((double)(vy[v] - ey), (double)(vx[v] - ex)) - heading + pi;
+            const float m = fmodf(a, two_pi);
+            px[v] = ((m < 0.0f ? m + two_pi : m) - pi) * k + half_cols;
+        }
+    }
+}
+
+/* A run [start, end) of rows in unwrapped column c (an integer at most half a turn outside
+ * one) as its two difference-array indices. Branch-free: a run that is empty, not live or
+ * outside a partial field of view goes to trash slot `slot`. Updates the first row covered. */
+static inline void run_index(const Grid *g, float c, float start, float end, int live, int32_t slot, int32_t *i0,
+                             int32_t *i1, int32_t *row_min) {
+    const float n_sky = (float)g->n_sky, circle = (float)g->n_circle;
+    start = min2(max2(start, 0.0f), n_sky);
+    end = min2(max2(end, 0.0f), n_sky);
+    const int in_turn = (c >= -circle) & (c < 2.0f * circle);
+    int32_t col = in_turn ? (int32_t)c : 0;
+    col += col < 0 ? g->n_circle : 0;
+    col -= col >= g->n_circle ? g->n_circle : 0;
+    const int ok = live & (end > start) & in_turn & (col < g->n_cols);
+    const int32_t r0 = (int32_t)start, r1 = (int32_t)end, trash = (g->n_sky + 1) * g->n_cols + slot;
+    *i0 = ok ? r0 * g->n_cols + col : trash;
+    *i1 = ok ? r1 * g->n_cols + col : trash;
+    const int32_t first = ok ? r0 : g->n_sky;
+    *row_min = first < *row_min ? first : *row_min; /* a plain min: vectorises as a reduction */
+}
+
+/* Per-triangle geometry (render.py's _triangle_stage), branch-free (outputs are separate
+ * restrict arrays so that the loop vectorises): the vertices in pixels (x unwrapped past one
+ * turn where needed), first column col0, pieces to render (0: invisible or inside one pixel),
+ * ccw (1: counter-clockwise on screen, the 1/256 px^2 rule), and the run of one-pixel triangles
+ * as difference-array indices. tri: (3, T) vertex indices. Returns the first row covered. */
+VECTOR_CLONES
+static int32_t triangle_stage(const int32_t *restrict i0, const int32_t *restrict i1, const int32_t *restrict i2,
+                              int64_t n_tri, const float *restrict px, const float *restrict py, const Grid *g,
+                              float *restrict ox0, float *restrict ox1, float *restrict ox2, float *restrict oy0,
+                              float *restrict oy1, float *restrict oy2, float *restrict o_col0,
+                              float *restrict o_pieces, float *restrict o_ccw, int32_t *restrict o_run0,
+                              int32_t *restrict o_run1) {
+    const float half_circle = 0.5f * (float)g->n_circle, half_cols = 0.5f * (float)g->n_cols;
+    const float circle = (float)g->n_circle, n_sky = (float)g->n_sky, tiny = (float)1e-12;
+    const float area_cw = g->min_area_cw, area_ccw = g->min_area_ccw;
+    int32_t row_min = g->n_sky;
+    for (int64_t t = 0; t < n_tri; t++) {
+        float x0 = px[i0[t]], x1 = px[i1[t]], x2 = px[i2[t]];
+        const float y0 = py[i0[t]], y1 = py[i1[t]], y2 = py[i2[t]];
+        /* Spanning more than half a turn: drawn with the vertices left of the heading one turn on. */
+        const int wrap = max2(max2(x0, x1), x2) - min2(min2(x0, x1), x2) > half_circle;
+        x0 = wrap & (x0 < half_cols) ? x0 + circle : x0;
+        x1 = wrap & (x1 < half_cols) ? x1 + circle : x1;
+        x2 = wrap & (x2 < half_cols) ? x2 + circle : x2;
+        const float xmin = min2(min2(x0, x1), x2), xmax = max2(max2(x0, x1), x2);
+        const float ymin = min2(min2(y0, y1), y2), ymax = max2(max2(y0, y1), y2);
+        const float col0 = floorf(xmin), n_span = ceilf(xmax) - col0, row_first = floorf(ymin);
+        const int visible = (ymin < n_sky) & (ymax > 0.0f);
+        /* Screen winding (y down): cross > 0 is clockwise. */
+        const float cross = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0);
+        const int clockwise = cross > 0.0f;
+        const int one_px = (n_span < 1.5f) & (ceilf(ymax) - row_first < 1.5f);
+        /* Inside one pixel: covered iff its area reaches the winding's threshold. */
+        const float min_area = clockwise ? area_cw : area_ccw;
+        const int covered = fabsf(cross) * 0.5f - min_area + tiny > 0.0f;
+        ox0[t] = x0;
+        ox1[t] = x1;
+        ox2[t] = x2;
+        oy0[t] = y0;
+        oy1[t] = y1;
+        oy2[t] = y2;
+        o_col0[t] = col0;
+        o_pieces[t] = visible & !one_px ? n_span : 0.0f;
+        o_ccw[t] = clockwise ? 0.0f : 1.0f;
+        run_index(g, col0, row_first, row_first + 1.0f, visible & one_px & covered, (int32_t)(t % TRASH), &o_run0[t],
+                  &o_run1[t], &row_min);
+    }
+    return row_min;
+}
+
+/* Edge (xa, ya) -> (xb, yb) clipped to column [c, c1]: x range [xl, xr], a miss if xr < xl (then
+ * it does not bound the piece, and its clipped width is 0). Updates the piece's extent. */
+static inline void clip_edge(float xa, float ya, float xb, float yb, float c, float c1, float *e_lo, float *e_hi,
+                             float *sw, float *lo, float *hi) {
+    const float ex = xb - xa, s = (yb - ya) / ex;
+    const float slope = fabsf(s) <= FLT_MAX ? s : 0.0f; /* vertical: 0, as torch's nan_to_num */
+    const float xl = max2(min2(xa, xb), c), xr = min2(max2(xa, xb), c1), d = xr - xl;
+    const float yl = (xl - xa) * slope + ya, yr = (xr - xa) * slope + ya;
+    *e_lo = min2(yl, yr);
+    *e_hi = max2(yl, yr);
+    *sw = (ex > 0.0f ? 1.0f : (ex < 0.0f ? -1.0f : 0.0f)) * max2(d, 0.0f);
+    *lo = min2(*lo, d >= 0.0f ? *e_lo : INFINITY);
+    *hi = max2(*hi, d >= 0.0f ? *e_hi : -INFINITY);
+}
+
+/* An edge's parts of the area above y = cut_top and below y = cut_bottom: the piece's are
+ * |sum_edges sw mean((Y - y)^+)| (below: (y - Y)^+). */
+static inline void edge_areas(float e_lo, float e_hi, float sw, float cut_top, float cut_bottom, float *top,
+                              float *bottom) {
+    const float inv = (1.0f / max2(e_hi - e_lo, (float)1e-12)) * 0.5f;
+    const float qt = min2(max2(e_lo, cut_top), e_hi) - e_lo;
+    *top += (qt * qt * inv + max2(cut_top - e_hi, 0.0f)) * sw;
+    const float qb = e_hi - min2(max2(e_lo, cut_bottom), e_hi);
+    *bottom += (qb * qb * inv + max2(e_lo - cut_bottom, 0.0f)) * sw;
+}
+
+/* Runs of pieces p < n (render.py's _piece_rows, _end_areas), branch-free so that the loop
+ * vectorises: triangle (x, y)[0..2][p] in column col + k, live if n_cols_left[p] > k; the
+ * run's difference-array indices out. Returns the first row covered. */
+VECTOR_CLONES
+static int32_t piece_runs(const float *restrict x0, const float *restrict x1, const float *restrict x2,
+                          const float *restrict y0, const float *restrict y1, const float *restrict y2,
+                          const float *restrict col, const float *restrict ccw, const float *restrict n_cols_left,
+                          float k, int64_t n, const Grid *g, int32_t *restrict out_i0, int32_t *restrict out_i1) {
+    const float min_area_ccw = g->min_area_ccw;
+    int32_t row_min = g->n_sky;
+    for (int64_t p = 0; p < n; p++) {
+        const float c = col[p] + k, c1 = c + 1.0f;
+        float lo0, hi0, sw0, lo1, hi1, sw1, lo2, hi2, sw2, lo = INFINITY, hi = -INFINITY;
+        clip_edge(x0[p], y0[p], x1[p], y1[p], c, c1, &lo0, &hi0, &sw0, &lo, &hi);
+        clip_edge(x1[p], y1[p], x2[p], y2[p], c, c1, &lo1, &hi1, &sw1, &lo, &hi);
+        clip_edge(x2[p], y2[p], x0[p], y0[p], c, c1, &lo2, &hi2, &sw2, &lo, &hi);
+        const float start = floorf(lo), end = ceilf(hi);
+        /* Counter-clockwise pieces keep an end row only with >= min_area_ccw of it. */
+        const float cut_top = start + 1.0f, cut_bottom = end - 1.0f;
+        float top = 0.0f, bottom = 0.0f;
+        edge_areas(lo0, hi0, sw0, cut_top, cut_bottom, &top, &bottom);
+        edge_areas(lo1, hi1, sw1, cut_top, cut_bottom, &top, &bottom);
+        edge_areas(lo2, hi2, sw2, cut_top, cut_bottom, &top, &bottom);
+        const int is_ccw = ccw[p] > 0.0f;
+        const float s = start + (is_ccw & (fabsf(top) < min_area_ccw) ? 1.0f : 0.0f);
+        const float e = end - (is_ccw & (fabsf(bottom) < min_area_ccw) ? 1.0f : 0.0f);
+        run_index(g, c, s, e, n_cols_left[p] > k, (int32_t)(p % TRASH), &out_i0[p], &out_i1[p], &row_min);
+    }
+    return row_min;
+}
+
+/* Adds runs to the row-difference array (scattered: stays scalar). */
+static void scatter(int32_t *restrict diff, const int32_t *restrict i0, const int32_t *restrict i1, int64_t n) {
+    for (int64_t p = 0; p < n; p++) {
+        diff[i0[p]] += 1;
+        diff[i1[p]] -= 1;
+    }
+}
+
+/* A block of further pieces: triangles spanning several columns, from their third on. */
+typedef struct {
+    float x[3][BLOCK], y[3][BLOCK], col[BLOCK], ccw[BLOCK], live[BLOCK];
+    int32_t i0[BLOCK], i1[BLOCK];
+    int64_t n;
+} Pieces;
+
+static int32_t flush(Pieces *pc, int32_t *diff, const Grid *g) {
+    const int32_t row_min = piece_runs(pc->x[0], pc->x[1], pc->x[2], pc->y[0], pc->y[1], pc->y[2], pc->col,
+                                       pc->ccw, pc->live, 0.0f, pc->n, g, pc->i0, pc->i1);
+    scatter(diff, pc->i0, pc->i1, pc->n);
+    pc->n = 0;
+    return row_min;
+}
+
+/* Per-triangle arrays (T,) each, see triangle_stage. */
+typedef struct {
+    float *x[3], *y[3], *col0, *n_pieces, *ccw;
+    int32_t *run0, *run1;
+} Tris;
+
+/* All runs of one view into diff; returns the first row covered (n_sky if none). */
+static int32_t view_runs(const Tris *ts, int64_t n_tri, Pieces *pc, int32_t *diff, const Grid *g,
+                         int32_t row_min) {
+    scatter(diff, ts->run0, ts->run1, n_tri); /* one-pixel triangles */
+    /* Most triangles with pieces span 1 or 2 columns (World.mat: 844 and 1340 of 3176 per
+     * view, 64 more): those columns straight from the per-triangle arrays, computed for all
+     * triangles and live where they have that many pieces. */
+    for (int k = 0; k < 2; k++) {
+        const int32_t r = piece_runs(ts->x[0], ts->x[1], ts->x[2], ts->y[0], ts->y[1], ts->y[2], ts->col0, ts->ccw,
+                                     ts->n_pieces, (float)k, n_tri, g, ts->run0, ts->run1);
+        row_min = r < row_min ? r : row_min;
+        scatter(diff, ts->run0, ts->run1, n_tri);
+    }
+    /* Further columns, gathered into blocks. */
+    for (int64_t t = 0; t < n_tri; t++) {
+        const int32_t n = (int32_t)ts->n_pieces[t];
+        for (int32_t k = 2; k < n; k++) {
+            const int64_t p = pc->n++;
+            for (int i = 0; i < 3; i++) {
+                pc->x[i][p] = ts->x[i][t];
+                pc->y[i][p] = ts->y[i][t];
+            }
+            pc->col[p] = ts->col0[t] + (float)k;
+            pc->ccw[p] = ts->ccw[t];
+            pc->live[p] = 1.0f;
+            if (pc->n == BLOCK) {
+                const int32_t r = flush(pc, diff, g);
+                row_min = r < row_min ? r : row_min;
+            }
+        }
+    }
+    const int32_t r = flush(pc, diff, g);
+    return r < row_min ? r : row_min;
+}
+
+/* Counts out (n_sky, n_cols) from the row-difference array, whose rows above row_min are 0;
+ * leaves the array (and its trash slots) zeroed for the next view. */
+VECTOR_CLONES
+static void cumulative_rows(int32_t *restrict diff, int32_t row_min, int32_t n_sky, int32_t n_cols,
+                            float *restrict out) {
+    memset(out, 0, sizeof(float) * (size_t)row_min * (size_t)n_cols);
+    for (int32_t r = row_min; r < n_sky; r++) {
+        const int32_t *restrict d = diff + (int64_t)r * n_cols;
+        float *restrict o = out + (int64_t)r * n_cols;
+        if (r == row_min) {
+            for (int32_t c = 0; c < n_cols; c++) o[c] = (float)d[c];
+        } else {
+            const float *restrict above = o - n_cols;
+            for (int32_t c = 0; c < n_cols; c++) o[c] = above[c] + (float)d[c];
+        }
+    }
+    memset(diff + (int64_t)row_min * n_cols, 0,
+           sizeof(int32_t) * ((size_t)(n_sky + 1 - row_min) * (size_t)n_cols + TRASH));
+}
+
+/* Coverage counts of views [0, n_views): counts (n_views, n_sky, n_cols) float32 (whole
+ * numbers: pieces covering each pixel; rows outer), row_min (n_views,) the first row any piece
+ * covers (n_sky if none). Vertices (n_vert,) relative to the eye height (x, y, dz metres);
+ * tri (3, n_tri) vertex indices; view_xy (n_views, 2) metres; heading_rad (n_views,) or NULL
+ * (allocentric). Returns 0, or -1 if scratch memory could not be allocated. */
+int neuroant_coverage(const float *vert_x, const float *vert_y, const float *vert_dz, int64_t n_vert,
+                      const int32_t *tri, int64_t n_tri, const float *view_xy, const float *heading_rad,
+                      int64_t n_views, int32_t n_cols, int32_t n_circle, int32_t n_sky, float px_per_rad,
+                      float row_top, float min_area_cw, float min_area_ccw, float *counts, int32_t *row_min) {
+    const Grid g = {n_cols, n_circle, n_sky, px_per_rad, row_top, min_area_cw, min_area_ccw};
+    /* diff: (n_sky + 1, n_cols) row-difference array, then the trash slots. */
+    const size_t n_diff = (size_t)n_cols * (size_t)(n_sky + 1) + TRASH;
+    const size_t n_v = (size_t)(n_vert > 0 ? n_vert : 1), n_t = (size_t)(n_tri > 0 ? n_tri : 1);
+    float *vert = malloc(sizeof(float) * 2 * n_v);
+    float *tris = malloc(sizeof(float) * 9 * n_t);
+    int32_t *runs = malloc(sizeof(int32_t) * 2 * n_t);
+    int32_t *diff = calloc(n_diff, sizeof(int32_t));
+    Pieces *pc = malloc(sizeof(Pieces));
+    if (vert == NULL || tris == NULL || runs == NULL || diff == NULL || pc == NULL) {
+        free(vert);
+        free(tris);
+        free(runs);
+        free(diff);
+        free(pc);
+        return -1;
+    }
+    float *px = vert, *py = vert + n_v;
+    Tris ts;
+    for (int i = 0; i < 3; i++) {
+        ts.x[i] = tris + i * n_t;
+        ts.y[i] = tris + (3 + i) * n_t;
+    }
+    ts.col0 = tris + 6 * n_t;
+    ts.n_pieces = tris + 7 * n_t;
+    ts.ccw = tris + 8 * n_t;
+    ts.run0 = runs;
+    ts.run1 = runs + n_t;
+    pc->n = 0;
+    for (int64_t b = 0; b < n_views; b++) {
+        const float ex = view_xy[2 * b], ey = view_xy[2 * b + 1];
+        vertex_pixels(vert_x, vert_y, vert_dz, n_vert, ex, ey, &g, px, py);
+        if (heading_rad != NULL) heading_columns(vert_x, vert_y, n_vert, ex, ey, heading_rad[b], &g, px);
+        const int32_t r = triangle_stage(tri, tri + n_tri, tri + 2 * n_tri, n_tri, px, py, &g, ts.x[0], ts.x[1],
+                                         ts.x[2], ts.y[0], ts.y[1], ts.y[2], ts.col0, ts.n_pieces, ts.ccw, ts.run0,
+                                         ts.run1);
+        row_min[b] = view_runs(&ts, n_tri, pc, diff, &g, r);
+        cumulative_rows(diff, row_min[b], n_sky, n_cols, counts + b * (int64_t)n_sky * n_cols);
+    }
+    free(vert);
+    free(tris);
+    free(runs);
+    free(diff);
+    free(pc);
+    return 0;
+}

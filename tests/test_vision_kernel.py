@@ -1,0 +1,157 @@
+"""Vision C kernel: agrees with the torch renderer, is batch- and thread-independent, falls back."""
+
+from __future__ import annotations
+
+import math
+import os
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import torch
+
+from neuroant.vision import Eye, VisionInputError
+from neuroant.vision.kernel import KernelUnavailableError, load_kernel
+from neuroant.world import World
+
+# Fraction of pixels the two backends may label differently: they differ only where atan2/atan
+# round differently (double-evaluated here, SLEEF's in torch), ~never on the reference poses.
+MAX_DIFFERING_PIXELS = 1e-4
+
+
+@pytest.fixture(scope="module")
+def world(world_mat_path) -> World:
+    return World.from_mat(world_mat_path)
+
+
+@pytest.fixture(scope="module")
+def ref(reference_views_path) -> dict:
+    d = np.load(reference_views_path)
+    return {k: torch.from_numpy(np.asarray(d[k])) for k in ("xy", "heading", "z", "panorama")}
+
+
+@pytest.fixture(scope="module")
+def eyes(world) -> tuple[Eye, Eye]:
+    """(C, torch) eyes; skips outside CI when this machine cannot build the kernel."""
+    try:
+        load_kernel()
+    except KernelUnavailableError as err:
+        if os.environ.get("CI") == "true":
+            pytest.fail(f"CI=true but the C kernel is unavailable: {err}")
+        pytest.skip(f"no C kernel on this machine: {err}")
+    return Eye(world, backend="c"), Eye(world, backend="torch")
+
+
+def _rel_l1(a: torch.Tensor, ref: torch.Tensor) -> torch.Tensor:
+    return (a.double() - ref.double()).abs().sum(1) / ref.double().abs().sum(1)
+
+
+def test_default_backend_is_c(world, eyes, monkeypatch):
+    monkeypatch.delenv("NEUROANT_VISION_BACKEND", raising=False)
+    assert Eye(world).backend == "c" and eyes[0].backend == "c" and eyes[1].backend == "torch"
+
+
+def test_c_matches_torch_on_reference_poses(eyes, ref):
+    c, t = eyes
+    sky_c, sky_t = c.sky(ref["xy"], ref["heading"]), t.sky(ref["xy"], ref["heading"])
+    differing = (sky_c != sky_t).double().mean()
+    print(f"C vs torch sky masks, 160 reference poses: {differing:.2e} of pixels differ")
+    assert differing <= MAX_DIFFERING_PIXELS, differing
+    # Both agree with the reference panoramas equally well (torch: 0.99990).
+    agree = (sky_c == (ref["panorama"] == 255)).double().mean()
+    assert agree >= 0.9998, agree
+    rel = _rel_l1(c.amplitudes(ref["xy"]), t.amplitudes(ref["xy"]))
+    assert rel.max() <= 1e-5, rel.max()
+
+
+def test_huge_headings_wrap_as_torch(eyes, ref):
+    # Relative azimuths come from torch's float remainder; the kernel reproduces it exactly.
+    xy, heading = ref["xy"][:4], ref["heading"][:4]
+    for h in (heading + 1000.0, heading - 3e8, torch.full((4,), -math.pi)):
+        assert (eyes[0].sky(xy, h) != eyes[1].sky(xy, h)).double().mean() <= MAX_DIFFERING_PIXELS
+
+
+def test_batch_equals_one_by_one_bit_identical(eyes, ref):
+    c = eyes[0]
+    xy, heading = ref["xy"][:6], ref["heading"][:6]
+    sky, amp, z = c.sky(xy, heading), c.amplitudes(xy), c.moments(xy, heading)
+    for i in range(6):
+        one = slice(i, i + 1)
+        assert torch.equal(sky[one], c.sky(xy[one], heading[one]))
+        assert torch.equal(amp[one], c.amplitudes(xy[one]))
+        assert torch.equal(z[one], c.moments(xy[one], heading[one]))
+
+
+def test_results_independent_of_thread_count(eyes, ref):
+    c = eyes[0]
+    xy, heading = ref["xy"][:5], ref["heading"][:5]
+    before = torch.get_num_threads()
+    sky1, amp1 = c.sky(xy, heading), c.amplitudes(xy)
+    try:
+        torch.set_num_threads(2)  # the kernel runs one view range per task on this many threads
+        sky2, amp2 = c.sky(xy, heading), c.amplitudes(xy)
+    finally:
+        torch.set_num_threads(before)
+    assert torch.equal(sky1, sky2) and torch.equal(amp1, amp2)
+
+
+@pytest.mark.parametrize(
+    "grid", [{"az_fov_deg": 180.0}, {"az_fov_deg": 90.0, "el_min_deg": 0.0}, {"deg_per_px": 5.0}, {"deg_per_px": 0.5}]
+)
+def test_other_grids_agree_with_torch(world, ref, eyes, grid):
+    xy, heading = ref["xy"][:3], ref["heading"][:3]
+    sky_c = Eye(world, backend="c", **grid).sky(xy, heading)
+    sky_t = Eye(world, backend="torch", **grid).sky(xy, heading)
+    assert sky_c.shape == sky_t.shape
+    assert (sky_c != sky_t).double().mean() <= MAX_DIFFERING_PIXELS
+    if grid.get("deg_per_px") == 5.0:  # (0.5 deg: the torch encoder's tables take seconds)
+        amp_c = Eye(world, backend="c", **grid).amplitudes(xy)
+        assert _rel_l1(amp_c, Eye(world, backend="torch", **grid).amplitudes(xy)).max() <= 1e-5
+
+
+def test_empty_and_invisible_worlds(eyes):
+    xy, heading = torch.tensor([[0.0, 0.0], [3.0, -1.0]]), torch.tensor([0.0, 1.0])
+    empty = SimpleNamespace(triangles=torch.zeros(0, 3, 3))
+    sky = Eye(empty, backend="c").sky(xy, heading)
+    assert sky[:, :90].all() and not sky[:, 90:].any()
+    amp = Eye(empty, backend="c").amplitudes(xy)
+    assert torch.equal(amp, Eye(empty, backend="torch").amplitudes(xy))
+    # A counter-clockwise sliver far away covers < 1/256 of its pixel: no view sees anything.
+    sliver = torch.tensor([[[100.0, 0.0, 1.0], [100.0, 0.001, 1.0], [100.0, 0.0, 1.001]]], dtype=torch.float64)
+    for tri in (sliver, sliver.flip(1)):
+        eye_c, eye_t = Eye(World(tri), backend="c"), Eye(World(tri), backend="torch")
+        assert torch.equal(eye_c.sky(xy, heading), eye_t.sky(xy, heading))
+        assert torch.allclose(eye_c.amplitudes(xy), eye_t.amplitudes(xy), rtol=1e-6, atol=1e-7)
+    assert torch.equal(Eye(World(sliver), backend="c").amplitudes(xy), amp)
+
+
+def test_build_writes_the_cache_atomically(eyes, monkeypatch, tmp_path):
+    monkeypatch.setenv("NEUROANT_CACHE_DIR", str(tmp_path))
+    load_kernel()  # a fresh cache: compiles (~1-2 s)
+    assert [p.name.startswith("_raster-") and p.suffix == ".so" for p in tmp_path.iterdir()] == [True]
+    assert load_kernel() is load_kernel()  # built once, loaded once
+
+
+@pytest.mark.parametrize("cc", ["/nonexistent", "false"])
+def test_no_compiler_falls_back_to_torch_with_a_warning(world, monkeypatch, tmp_path, cc):
+    xy = torch.tensor([[0.3, -0.2], [1.5, 0.7]])
+    expected = Eye(world, backend="torch").amplitudes(xy)
+    monkeypatch.setenv("CC", cc)
+    monkeypatch.setenv("NEUROANT_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.delenv("NEUROANT_VISION_BACKEND", raising=False)
+    with pytest.warns(RuntimeWarning, match=f"C kernel unavailable.*{cc}"):
+        eye = Eye(world)
+    assert eye.backend == "torch" and torch.equal(eye.amplitudes(xy), expected)
+    with pytest.raises(KernelUnavailableError, match=cc):
+        Eye(world, backend="c")
+    assert not (tmp_path / "cache").exists() or not any((tmp_path / "cache").iterdir())
+
+
+def test_backend_selection(world, monkeypatch):
+    monkeypatch.setenv("NEUROANT_VISION_BACKEND", "torch")
+    assert Eye(world).backend == "torch"
+    monkeypatch.setenv("NEUROANT_VISION_BACKEND", "gpu")
+    with pytest.raises(VisionInputError, match="NEUROANT_VISION_BACKEND"):
+        Eye(world)
+    with pytest.raises(VisionInputError, match="backend"):
+        Eye(world, backend="fortran")
