@@ -368,7 +368,8 @@ def _figures(setup: Setup, store: StageStore, analysis: dict) -> dict[str, str]:
             cfg = setup.configs[preset]
             table = ms.homing_success_table(h.success, h.release_dist_m, near_m=(0.0, cfg.homing.near_max_m),
                                             far_m=(cfg.homing.near_max_m + 1e-9, float("inf")))
-            add(f"{p}_success_by_stage", fig.plot_success_by_stage(table, out / f"{p}_homing_success.png", stage_labels=labels))
+            add(f"{p}_success_by_stage", fig.plot_success_by_stage(table, out / f"{p}_homing_success.png",
+                                                                   stage_labels=list(WALK_LABELS[:S])))
             for s in (0, S - 1):
                 add(f"{p}_homing_traj_s{s + 1}", fig.plot_homing_trajectories(
                     _homing_record(h, agent=0, stage=s), out / f"{p}_homing_agent0_after_lw{s + 1}.png",

@@ -361,8 +361,9 @@ def plot_success_grid(success, release_xy_m, path: str | Path, stage_labels: Seq
 def plot_success_by_stage(table: HomingSuccess, path: str | Path, stage_labels: Sequence[str] | None = None,
                           alpha: float = 0.05) -> Path:
     """Success rate per stage for near / far / all releases: mean +/- s.e.m. over agents, agents as
-    dots, and stars (``*`` p < .05, ``**`` < .01, ``***`` < .001) over consecutive stages whose
-    paired comparison (:func:`neuroant.analysis.statistics.paired_comparison`) is significant.
+    dots, and stars (``*`` p < .05, ``**`` < .01, ``***`` < .001) over consecutive stages, and the
+    first against the last, whose paired comparison
+    (:func:`neuroant.analysis.statistics.paired_comparison`) is significant.
     """
     fig = _figure(6.6, 2.6)
     axes = fig.subplots(1, 3, sharey=True)
@@ -380,7 +381,8 @@ def plot_success_by_stage(table: HomingSuccess, path: str | Path, stage_labels: 
         for k in range(S):
             d = np.sort(_finite(data[:, k]))
             ax.plot(pos[k] + _spread(d.size, 0.35), d, "o", color="0.2", markersize=2)
-        comps = pairwise_paired(data, labels, pairs=[(k, k + 1) for k in range(S - 1)], alpha=alpha) if S > 1 else []
+        pairs = [(k, k + 1) for k in range(S - 1)] + ([(0, S - 1)] if S > 2 else [])
+        comps = pairwise_paired(data, labels, pairs=pairs, alpha=alpha) if S > 1 else []
         level = 1.04
         for c in comps:
             if c["stars"] == "n.s.":
@@ -395,6 +397,7 @@ def plot_success_by_stage(table: HomingSuccess, path: str | Path, stage_labels: 
         ax.set_ylim(0, 1.35)
         ax.set_yticks([0, 0.25, 0.5, 0.75, 1.0])
     axes[0].set_ylabel("homing success rate")
+    axes[1].set_xlabel("stage (after learning walk)")
     return _save(fig, path)
 
 
