@@ -430,6 +430,13 @@ def _report(setup: Setup, analysis: dict, figs: dict[str, str], wall_s: float) -
         if "homing" in pm:
             hm = pm["homing"]
             md.heading("Homing test", 3)
+            hc = setup.configs[preset].homing
+            md.paragraph(
+                f"Releases at {len(hc.distances_m)} distances ({min(hc.distances_m):g}-{max(hc.distances_m):g} m) x "
+                f"{len(hc.directions_deg)} directions; steps of {hc.step_m:g} m, at most {hc.max_steps}; success within "
+                f"{hc.success_radius_m:g} m of the nest; visual probes at {', '.join(f'{d:g}' for d in hc.probe_distances_m)} m "
+                f"({hc.visual_signal}); near = up to {hc.near_max_m:g} m. Reasons: `neuroant.sim.homing`."
+            )
             md.table([{"stage": f"after {WALK_LABELS[s]}", **{b: hm["success_mean"][b][s] for b in ("near", "far", "all")}}
                       for s in range(len(hm["success_mean"]["all"]))])
             md.paragraph("Paired comparisons of success between stages (all releases):")
