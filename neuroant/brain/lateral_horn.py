@@ -127,6 +127,21 @@ def _resolve_config(config: LateralHornConfig | None, overrides: dict) -> Latera
     return config
 
 
+def _broadcast_shape(a: tuple, b: tuple) -> tuple | None:
+    """NumPy broadcasting of two shapes, or None if they do not broadcast.
+
+    (``torch.broadcast_shapes`` imports sympy on its first call, ~0.5 s.)
+    """
+    out = []
+    for i in range(1, max(len(a), len(b)) + 1):
+        x = a[-i] if i <= len(a) else 1
+        y = b[-i] if i <= len(b) else 1
+        if x != y and 1 not in (x, y):
+            return None
+        out.append(y if x == 1 else x)
+    return tuple(reversed(out))
+
+
 class LateralHorn(nn.Module):
     """Innate olfaction: ``lh(xy_m (B, 2), sigma_m) -> LHOutput(familiarity, direction_rad)``.
 
@@ -173,12 +188,10 @@ class LateralHorn(nn.Module):
         batch = xy_m.shape[:-1]
         if sigma_m.dim() == 1 and len(batch) >= 1 and sigma_m.shape[0] == batch[0]:
             sigma_m = sigma_m.reshape(sigma_m.shape + (1,) * (len(batch) - 1))  # per agent
-        try:
-            torch.broadcast_shapes(sigma_m.shape, batch)
-        except RuntimeError:
+        if _broadcast_shape(tuple(sigma_m.shape), tuple(batch)) is None:
             raise LateralHornInputError(
                 f"sigma_m of shape {tuple(sigma_m.shape)} does not broadcast to xy_m's {tuple(batch)}"
-            ) from None
+            )
         return sigma_m
 
     # ---- fields ----------------------------------------------------------------------------
@@ -192,7 +205,7 @@ class LateralHorn(nn.Module):
 
     def _concentration(self, xy_m: torch.Tensor, sigma) -> torch.Tensor:
         if self.config.field == "none":
-            return torch.zeros(torch.broadcast_shapes(xy_m.shape[:-1], torch.as_tensor(sigma).shape), dtype=xy_m.dtype)
+            return torch.zeros(_broadcast_shape(tuple(xy_m.shape[:-1]), tuple(torch.as_tensor(sigma).shape)), dtype=xy_m.dtype)
         return torch.exp(self._log_concentration(xy_m, sigma))
 
     def concentration(self, xy_m: torch.Tensor, sigma_m: torch.Tensor | float | None = None) -> torch.Tensor:
