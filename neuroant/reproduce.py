@@ -13,7 +13,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,7 +24,7 @@ import torch
 from neuroant import __version__
 from neuroant.analysis import figures as fig
 from neuroant.analysis import measures as ms
-from neuroant.analysis.report import Markdown, atomic_write_bytes, atomic_write_json, write_csv
+from neuroant.analysis.report import Markdown, atomic_write_bytes, atomic_write_json, file_digest, write_csv
 from neuroant.analysis.statistics import pairwise_paired
 from neuroant.analysis.targets import load_targets
 from neuroant.brain import MushroomBody
@@ -135,10 +134,6 @@ def _records(payload: dict) -> list[WalkRecord]:
     return [WalkRecord.from_dict(d) for d in payload["records"]]
 
 
-def _walk_payload(result) -> dict:
-    return {"records": [r.to_dict() for r in result.records], "mb_snapshots": result.mb_snapshots, "keys": result.keys}
-
-
 def _mbs(config: ModelConfig, payload: dict) -> list[MushroomBody]:
     return [MushroomBody.from_snapshot(s) for s in payload["mb_snapshots"]]
 
@@ -158,7 +153,7 @@ def _stage_walks(setup: Setup, preset: str) -> dict:
     cfg = setup.configs[preset]
     world = _load_world(setup.world_spec, cfg)
     result, _ = run_learning_walks(cfg, _eye(world, cfg), setup.n_agents, setup.seed, progress=setup.progress)
-    return _walk_payload(result)
+    return result.to_payload()
 
 
 def _stage_rotation(setup: Setup, store: StageStore, preset: str) -> dict:
@@ -170,7 +165,7 @@ def _stage_rotation(setup: Setup, store: StageStore, preset: str) -> dict:
     if base is not None and _same_model(base, cfg) and store.has("walks-baseline"):
         control = store.load("walks-baseline")
     else:
-        control = _walk_payload(run_learning_walks(cfg, eye, setup.n_agents, setup.seed, progress=setup.progress)[0])
+        control = run_learning_walks(cfg, eye, setup.n_agents, setup.seed, progress=setup.progress)[0].to_payload()
     angle = math.radians(cfg.experiment.rotate_world_deg)
     conditions = {}
     for after in cfg.experiment.rotate_after_walks:
@@ -181,7 +176,7 @@ def _stage_rotation(setup: Setup, store: StageStore, preset: str) -> dict:
             cfg, eye, setup.n_agents, setup.seed, progress=setup.progress,
             eye_for_walk=lambda k, after=after: eye.rotated(angle) if k >= after else eye,
         )
-        conditions[after] = _walk_payload(result)
+        conditions[after] = result.to_payload()
     return {"control": control, "conditions": conditions, "angle_deg": cfg.experiment.rotate_world_deg}
 
 
@@ -505,7 +500,7 @@ def reproduce(
     configs = build_configs(presets, quick, config_path)
     fingerprint = hashlib.sha256(json.dumps(
         {"configs": {k: c.to_dict() for k, c in configs.items()}, "world": world,
-         "world_digest": _file_digest(world), "agents": n_agents, "seed": seed, "version": __version__},
+         "world_digest": _world_digest(world), "agents": n_agents, "seed": seed, "version": __version__},
         sort_keys=True).encode()).hexdigest()[:16]
     store = StageStore(out_dir, fingerprint, resume)
     setup = Setup(out_dir, n_agents, seed, quick, world, configs, progress)
@@ -556,11 +551,6 @@ _HOMING_COLUMNS = ("preset", "agent", "stage", "release", "release_x_m", "releas
                    "steps", "final_dist_m")
 
 
-def _file_digest(path: str | None) -> str | None:
-    if path in (None, "default", "empty") or not os.path.isfile(path):
-        return None
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()[:16]
+def _world_digest(world: str | None) -> str | None:
+    """Digest of a world file; None for the built-in worlds ("default", "empty")."""
+    return None if world in (None, "default", "empty") else file_digest(world)

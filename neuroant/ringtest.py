@@ -40,7 +40,6 @@ import dataclasses
 import hashlib
 import json
 import math
-import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -53,7 +52,7 @@ import torch
 from neuroant import __version__
 from neuroant.analysis import measures as ms
 from neuroant.analysis.measures import downwind_lean_m, inward_index  # noqa: F401 (re-exported)
-from neuroant.analysis.report import Markdown, atomic_write_bytes, atomic_write_json, write_csv
+from neuroant.analysis.report import Markdown, atomic_write_bytes, atomic_write_json, file_digest, write_csv
 from neuroant.analysis.statistics import paired_comparison, tost_paired
 from neuroant.bench.ring import conflict_table, shift_errors
 from neuroant.brain import LateralHorn, LearningVector, MushroomBody, PathIntegrator, RingAttractor
@@ -627,25 +626,6 @@ def _default_eye_factory(world, spacing_m: float, config: ModelConfig):
     return Eye(world, eye_height_m=config.vision.eye_height_m, grid_spacing_m=spacing_m)
 
 
-def _walk_payload(result: LearningWalkResult) -> dict:
-    return {"records": [r.to_dict() for r in result.records], "mb_snapshots": result.mb_snapshots, "keys": result.keys}
-
-
-def _result(payload: dict) -> LearningWalkResult:
-    return LearningWalkResult(records=[WalkRecord.from_dict(d) for d in payload["records"]],
-                              mb_snapshots=payload["mb_snapshots"], keys=payload["keys"])
-
-
-def _file_digest(path: str | None) -> str | None:
-    if path in (None, "default", "empty") or not os.path.isfile(path):
-        return None
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()[:16]
-
-
 def _rotation_conditions(setup: _Setup) -> list[tuple[float, int]]:
     K = setup.base.walks.n_walks
     after = [int(a) for a in setup.base.experiment.rotate_after_walks if 1 <= int(a) < K]
@@ -667,15 +647,15 @@ def _stages(setup: _Setup, store: StageStore) -> list[tuple[str, Callable[[], An
     walk_eye = lambda: eye(setup.base.vision.grid_spacing_m)  # noqa: E731
     stages: list[tuple[str, Callable[[], Any]]] = []
     for f, cfg in cfgs.items():
-        stages.append((f"walks-{f}", lambda cfg=cfg: _walk_payload(
-            run_learning_walks(cfg, walk_eye(), setup.n_agents, setup.seed, progress=setup.progress)[0])))
+        stages.append((f"walks-{f}", lambda cfg=cfg: run_learning_walks(
+            cfg, walk_eye(), setup.n_agents, setup.seed, progress=setup.progress)[0].to_payload()))
     for f, cfg in cfgs.items():
         stages.append((f"replay-{f}", lambda f=f, cfg=cfg: [r.to_dict() for r in replay_walks(
-            _result(store.load(f"walks-{f}")), walk_eye(), cfg, progress=setup.progress)]))
+            LearningWalkResult.from_payload(store.load(f"walks-{f}")), walk_eye(), cfg, progress=setup.progress)]))
     if setup.base.experiment.homing:
         for f, cfg in cfgs.items():
             def homing(f=f, cfg=cfg):
-                res = _result(store.load(f"walks-{f}"))
+                res = LearningWalkResult.from_payload(store.load(f"walks-{f}"))
                 mbs = [MushroomBody.from_snapshot(s) for s in res.mb_snapshots]
                 return homing_test_fused(mbs, eye(cfg.homing.grid_spacing_m), cfg, res.keys,
                                          fusion=FUSIONS[f], progress=setup.progress).to_dict()
@@ -686,20 +666,21 @@ def _stages(setup: _Setup, store: StageStore) -> list[tuple[str, Callable[[], An
             def rotated(f=f, cfg=cfg, angle=angle, after=after):
                 base_eye = walk_eye()
                 rot = base_eye.rotated(math.radians(angle))
-                return _walk_payload(continue_walks(cfg, lambda k: rot if k >= after else base_eye,
-                                                    _result(store.load(f"walks-{f}")), after, setup.progress))
+                before = LearningWalkResult.from_payload(store.load(f"walks-{f}"))
+                return continue_walks(cfg, lambda k: rot if k >= after else base_eye, before, after,
+                                      setup.progress).to_payload()
 
             stages.append((f"rotation-{angle:g}-after{after}-{f}", rotated))
     for f, cfg in cfgs.items():
         plume = load_preset("asymmetric-odour", cfg)
-        stages.append((f"plume-{f}", lambda plume=plume: _walk_payload(
-            run_learning_walks(plume, walk_eye(), setup.n_agents, setup.seed, progress=setup.progress)[0])))
+        stages.append((f"plume-{f}", lambda plume=plume: run_learning_walks(
+            plume, walk_eye(), setup.n_agents, setup.seed, progress=setup.progress)[0].to_payload()))
     return stages
 
 
 def _analyse(setup: _Setup, store: StageStore) -> dict:
     cfgs = fusion_configs(setup.base)
-    results = {f: _result(store.load(f"walks-{f}")) for f in FUSIONS}
+    results = {f: LearningWalkResult.from_payload(store.load(f"walks-{f}")) for f in FUSIONS}
     rows = {f: ms.walk_table(results[f].records) for f in FUSIONS}
     replays = {f: [StepReplay(**d) for d in store.load(f"replay-{f}")] for f in FUSIONS}
     checks = {f: [replay_check(rep, rec, f) for rep, rec in zip(replays[f], results[f].records)] for f in FUSIONS}
@@ -736,7 +717,7 @@ def _analyse(setup: _Setup, store: StageStore) -> dict:
 
     preds = []
     for angle, after in _rotation_conditions(setup):
-        treated = {f: _result(store.load(f"rotation-{angle:g}-after{after}-{f}")).records[after] for f in FUSIONS}
+        treated = {f: LearningWalkResult.from_payload(store.load(f"rotation-{angle:g}-after{after}-{f}")).records[after] for f in FUSIONS}
         control = {f: results[f].records[after] for f in FUSIONS}
         label = "naive" if after <= 1 else "experienced"
         cond = f"panorama rotated {angle:g} deg after LW{after} ({label})"
@@ -745,7 +726,7 @@ def _analyse(setup: _Setup, store: StageStore) -> dict:
             preds.append({"condition": cond, "measure": measure, "walk": after + 1,
                           **prediction_row({f: fn(control[f]) for f in FUSIONS}, {f: fn(treated[f]) for f in FUSIONS})})
     wind = load_preset("asymmetric-odour", setup.base).lateral_horn.wind_direction_rad
-    plume = {f: _result(store.load(f"plume-{f}")) for f in FUSIONS}
+    plume = {f: LearningWalkResult.from_payload(store.load(f"plume-{f}")) for f in FUSIONS}
     for k in range(setup.base.walks.n_walks):
         for measure, fn in (("downwind_lean_m", lambda r: downwind_lean_m(r, wind)),
                             ("max_distance_m", ms.max_distance_batch_m)):
@@ -1148,7 +1129,7 @@ def run_ringtest(
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     fingerprint = hashlib.sha256(json.dumps(
-        {"config": base.to_dict(), "world": world, "world_digest": _file_digest(world), "agents": n_agents,
+        {"config": base.to_dict(), "world": world, "world_digest": None if world in (None, "default", "empty") else file_digest(world), "agents": n_agents,
          "seed": seed, "rotations": rotations,
          "eye": None if eye_factory is None else getattr(eye_factory, "__qualname__", "custom"),
          "version": __version__}, sort_keys=True).encode()).hexdigest()[:16]  # fmt: skip

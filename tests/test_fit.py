@@ -38,21 +38,9 @@ from neuroant.sim.differentiable import (
     rollout,
 )
 from neuroant.sim.walks import Brain, run_learning_walks
+from synthetic_eye import SyntheticEye
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-class SyntheticEye:
-    """A smooth, position-dependent ZM-like field (no rendering), as in tests/test_sim.py."""
-
-    def __init__(self) -> None:
-        k = torch.arange(81, dtype=torch.float64)
-        self.fx = 1.0 + k / 10.0
-        self.fy = (k % 7) * 2.0
-
-    def amplitudes(self, xy: torch.Tensor) -> torch.Tensor:
-        a = 0.05 * (1 + torch.sin(xy[..., :1] * self.fx * 3 + xy[..., 1:2] * self.fy))
-        return torch.cat([torch.full_like(a[..., :1], 0.65), a[..., 1:]], dim=-1)
 
 
 def _model(**sections) -> dict:

@@ -17,28 +17,7 @@ from neuroant.config import ModelConfig
 from neuroant.sim import random as rng
 from neuroant.sim.homing import homing_test
 from neuroant.sim.walks import _S_VM, run_learning_walks
-
-
-class SyntheticEye:
-    """A smooth, position-dependent ZM-like field (no rendering), rotatable about the nest like ``Eye``."""
-
-    def __init__(self, rotation_rad: float = 0.0) -> None:
-        k = torch.arange(81, dtype=torch.float64)
-        self.fx = 1.0 + k / 10.0
-        self.fy = (k % 7) * 2.0
-        self.rotation_rad = rotation_rad
-
-    def rotated(self, rotation_rad: float) -> "SyntheticEye":
-        return SyntheticEye(self.rotation_rad + rotation_rad)
-
-    def amplitudes(self, xy: torch.Tensor) -> torch.Tensor:
-        xy = xy.to(torch.float64)
-        if self.rotation_rad:
-            c, s = math.cos(-self.rotation_rad), math.sin(-self.rotation_rad)
-            xy = torch.stack([c * xy[..., 0] - s * xy[..., 1], s * xy[..., 0] + c * xy[..., 1]], dim=-1)
-        a = 0.05 * (1 + torch.sin(xy[..., :1] * self.fx * 3 + xy[..., 1:2] * self.fy))
-        a[..., 0] = 0.65
-        return a
+from synthetic_eye import SyntheticEye
 
 
 TINY = {

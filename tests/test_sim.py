@@ -13,20 +13,7 @@ from neuroant.sim.homing import homing_test
 from neuroant.sim.records import STEP_DONE, STEP_LV, STEP_PIROUETTE, STEP_RANDOM, STEP_START
 from neuroant.sim.schedule import is_pirouette, planned_schedule
 from neuroant.sim.walks import Brain, run_learning_walks
-
-
-class SyntheticEye:
-    """A smooth, position-dependent ZM-like field (no rendering): fast and deterministic."""
-
-    def __init__(self) -> None:
-        k = torch.arange(81, dtype=torch.float64)
-        self.fx = 1.0 + k / 10.0
-        self.fy = (k % 7) * 2.0
-
-    def amplitudes(self, xy: torch.Tensor) -> torch.Tensor:
-        a = 0.05 * (1 + torch.sin(xy[..., :1] * self.fx * 3 + xy[..., 1:2] * self.fy))
-        a[..., 0] = 0.65
-        return a
+from synthetic_eye import SyntheticEye
 
 
 def _tiny(**walks) -> ModelConfig:

@@ -22,20 +22,7 @@ from neuroant.analysis.surrogates import (
 )
 from neuroant.config import ModelConfig
 from neuroant.sim.walks import run_learning_walks
-
-
-class SyntheticEye:
-    """A smooth, position-dependent ZM-like field (no rendering), as in tests/test_sim.py."""
-
-    def __init__(self) -> None:
-        k = torch.arange(81, dtype=torch.float64)
-        self.fx = 1.0 + k / 10.0
-        self.fy = (k % 7) * 2.0
-
-    def amplitudes(self, xy: torch.Tensor) -> torch.Tensor:
-        a = 0.05 * (1 + torch.sin(xy[..., :1] * self.fx * 3 + xy[..., 1:2] * self.fy))
-        a[..., 0] = 0.65
-        return a
+from synthetic_eye import SyntheticEye
 
 
 def _random_walk(n: int, seed: int, turn: float = 0.5) -> torch.Tensor:

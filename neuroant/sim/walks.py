@@ -71,6 +71,16 @@ class LearningWalkResult:
     keys: torch.Tensor
     extras: dict = field(default_factory=dict)
 
+    def to_payload(self) -> dict:
+        """Plain dicts and tensors (records, MB snapshots, keys) for ``torch.save``; extras are dropped."""
+        return {"records": [r.to_dict() for r in self.records], "mb_snapshots": self.mb_snapshots, "keys": self.keys}
+
+    @classmethod
+    def from_payload(cls, payload: dict) -> "LearningWalkResult":
+        """The inverse of :meth:`to_payload`."""
+        return cls(records=[WalkRecord.from_dict(d) for d in payload["records"]],
+                   mb_snapshots=payload["mb_snapshots"], keys=payload["keys"])
+
 
 def _unit(angle: torch.Tensor) -> torch.Tensor:
     return torch.stack([torch.cos(angle), torch.sin(angle)], dim=-1)

@@ -1,0 +1,31 @@
+"""A synthetic eye for fast simulation tests: no world, no rendering (imported by the test modules)."""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+
+class SyntheticEye:
+    """A smooth, position-dependent ZM-like field, rotatable about the nest like ``neuroant.sim.eye.Eye``.
+
+    ``amplitudes(xy (..., 2)) -> (..., 81)`` float64; differentiable in xy (no in-place writes).
+    """
+
+    def __init__(self, rotation_rad: float = 0.0) -> None:
+        k = torch.arange(81, dtype=torch.float64)
+        self.fx = 1.0 + k / 10.0
+        self.fy = (k % 7) * 2.0
+        self.rotation_rad = rotation_rad
+
+    def rotated(self, rotation_rad: float) -> "SyntheticEye":
+        return SyntheticEye(self.rotation_rad + rotation_rad)
+
+    def amplitudes(self, xy: torch.Tensor) -> torch.Tensor:
+        xy = xy.to(torch.float64)
+        if self.rotation_rad:
+            c, s = math.cos(-self.rotation_rad), math.sin(-self.rotation_rad)
+            xy = torch.stack([c * xy[..., 0] - s * xy[..., 1], s * xy[..., 0] + c * xy[..., 1]], dim=-1)
+        a = 0.05 * (1 + torch.sin(xy[..., :1] * self.fx * 3 + xy[..., 1:2] * self.fy))
+        return torch.cat([torch.full_like(a[..., :1], 0.65), a[..., 1:]], dim=-1)
