@@ -36,3 +36,20 @@ def world_mat_path() -> Path:
 @pytest.fixture(scope="session")
 def reference_views_path() -> Path:
     return _require(SHARED_DIR / "reference" / "reference_views.npz")
+
+
+@pytest.fixture(scope="session")
+def paper_world(world_mat_path):
+    """The reference world, ``World.from_mat(World.mat)``."""
+    from neuroant.world import World
+
+    return World.from_mat(world_mat_path)
+
+
+@pytest.fixture(scope="session")
+def reference_views(reference_views_path) -> dict:
+    """Every array of ``reference_views.npz`` as a torch tensor."""
+    import numpy as np
+
+    d = np.load(reference_views_path)
+    return {k: torch.from_numpy(np.asarray(d[k])) for k in d.files}

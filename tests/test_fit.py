@@ -38,7 +38,7 @@ from neuroant.sim.differentiable import (
     rollout,
 )
 from neuroant.sim.walks import Brain, run_learning_walks
-from synthetic_eye import SyntheticEye
+from helpers import SyntheticEye
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -17,7 +17,7 @@ from neuroant.config import ModelConfig
 from neuroant.sim import random as rng
 from neuroant.sim.homing import homing_test
 from neuroant.sim.walks import _S_VM, run_learning_walks
-from synthetic_eye import SyntheticEye
+from helpers import SyntheticEye
 
 
 TINY = {

@@ -13,7 +13,7 @@ from neuroant.sim.homing import homing_test
 from neuroant.sim.records import STEP_DONE, STEP_LV, STEP_PIROUETTE, STEP_RANDOM, STEP_START
 from neuroant.sim.schedule import is_pirouette, planned_schedule
 from neuroant.sim.walks import Brain, run_learning_walks
-from synthetic_eye import SyntheticEye
+from helpers import SyntheticEye
 
 
 def _tiny(**walks) -> ModelConfig:

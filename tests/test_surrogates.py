@@ -22,7 +22,7 @@ from neuroant.analysis.surrogates import (
 )
 from neuroant.config import ModelConfig
 from neuroant.sim.walks import run_learning_walks
-from synthetic_eye import SyntheticEye
+from helpers import SyntheticEye
 
 
 def _random_walk(n: int, seed: int, turn: float = 0.5) -> torch.Tensor:

@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 from types import SimpleNamespace
 
-import numpy as np
 import pytest
 import torch
 
@@ -24,22 +23,17 @@ from neuroant.vision import (
 )
 from neuroant.vision.zernike import encode_sky
 from neuroant.world import World
-
-
-def _rel_l1(a: torch.Tensor, ref: torch.Tensor) -> torch.Tensor:
-    """Per-view relative L1 error, (B,)."""
-    return (a.double() - ref.double()).abs().sum(1) / ref.double().abs().sum(1)
+from helpers import rel_l1
 
 
 @pytest.fixture(scope="module")
-def world(world_mat_path) -> World:
-    return World.from_mat(world_mat_path)
+def world(paper_world) -> World:
+    return paper_world
 
 
 @pytest.fixture(scope="module")
-def ref(reference_views_path) -> dict:
-    d = np.load(reference_views_path)
-    return {k: torch.from_numpy(np.asarray(d[k])) for k in d.files}
+def ref(reference_views) -> dict:
+    return reference_views
 
 
 @pytest.fixture(scope="module")
@@ -142,14 +136,14 @@ def test_reference_pipeline_reproduces_reference_moments(ref):
 
 def test_reference_pipeline_on_rendered_masks(world, ref):
     z = reference_moments(render_sky(world, ref["xy"], ref["heading"]))
-    rel = _rel_l1(z.abs(), ref["zm_amplitude"])
+    rel = rel_l1(z.abs(), ref["zm_amplitude"])
     assert rel.median() < 0.01 and rel.max() < 0.02, (rel.median(), rel.max())
 
 
 def test_amplitude_fidelity(world, ref):
     amp = zernike_amplitudes(world, ref["xy"], float(ref["z"]))
     assert amp.shape == (160, 81) and amp.dtype == torch.float32
-    rel = _rel_l1(amp, ref["zm_amplitude"])
+    rel = rel_l1(amp, ref["zm_amplitude"])
     assert rel.median() <= 0.05, rel.median()
     assert rel.max() <= 0.10, rel.max()
 
@@ -224,7 +218,7 @@ def test_grid_error_within_documented_bound(eye):
     g = torch.Generator().manual_seed(3)
     xy = torch.tensor([0.61, -0.37]) + 0.12 * torch.rand(16, 2, generator=g)
     grid = AmplitudeGrid(eye, 0.02)
-    rel = _rel_l1(grid(xy), eye.amplitudes(xy))
+    rel = rel_l1(grid(xy), eye.amplitudes(xy))
     assert rel.max() <= 0.02, rel.max()
     # At the nodes the grid returns the direct amplitudes; a world + eye height builds the same grid.
     nodes = torch.tensor([[0.62, -0.36], [0.70, -0.30]])

@@ -6,13 +6,13 @@ import math
 import os
 from types import SimpleNamespace
 
-import numpy as np
 import pytest
 import torch
 
 from neuroant.vision import Eye, VisionInputError
 from neuroant.vision.kernel import KernelUnavailableError, load_kernel
 from neuroant.world import World
+from helpers import rel_l1
 
 # Fraction of pixels the two backends may label differently: they differ only where atan2/atan
 # round differently (double-evaluated here, SLEEF's in torch), ~never on the reference poses.
@@ -20,14 +20,13 @@ MAX_DIFFERING_PIXELS = 1e-4
 
 
 @pytest.fixture(scope="module")
-def world(world_mat_path) -> World:
-    return World.from_mat(world_mat_path)
+def world(paper_world) -> World:
+    return paper_world
 
 
 @pytest.fixture(scope="module")
-def ref(reference_views_path) -> dict:
-    d = np.load(reference_views_path)
-    return {k: torch.from_numpy(np.asarray(d[k])) for k in ("xy", "heading", "z", "panorama")}
+def ref(reference_views) -> dict:
+    return reference_views
 
 
 @pytest.fixture(scope="module")
@@ -40,10 +39,6 @@ def eyes(world) -> tuple[Eye, Eye]:
             pytest.fail(f"CI=true but the C kernel is unavailable: {err}")
         pytest.skip(f"no C kernel on this machine: {err}")
     return Eye(world, backend="c"), Eye(world, backend="torch")
-
-
-def _rel_l1(a: torch.Tensor, ref: torch.Tensor) -> torch.Tensor:
-    return (a.double() - ref.double()).abs().sum(1) / ref.double().abs().sum(1)
 
 
 def test_default_backend_is_c(world, eyes, monkeypatch):
@@ -60,7 +55,7 @@ def test_c_matches_torch_on_reference_poses(eyes, ref):
     # Both agree with the reference panoramas equally well (torch: 0.99990).
     agree = (sky_c == (ref["panorama"] == 255)).double().mean()
     assert agree >= 0.9998, agree
-    rel = _rel_l1(c.amplitudes(ref["xy"]), t.amplitudes(ref["xy"]))
+    rel = rel_l1(c.amplitudes(ref["xy"]), t.amplitudes(ref["xy"]))
     assert rel.max() <= 1e-5, rel.max()
 
 
@@ -106,7 +101,7 @@ def test_other_grids_agree_with_torch(world, ref, eyes, grid):
     assert (sky_c != sky_t).double().mean() <= MAX_DIFFERING_PIXELS
     if grid.get("deg_per_px") == 5.0:  # (0.5 deg: the torch encoder's tables take seconds)
         amp_c = Eye(world, backend="c", **grid).amplitudes(xy)
-        assert _rel_l1(amp_c, Eye(world, backend="torch", **grid).amplitudes(xy)).max() <= 1e-5
+        assert rel_l1(amp_c, Eye(world, backend="torch", **grid).amplitudes(xy)).max() <= 1e-5
 
 
 def test_empty_and_invisible_worlds(eyes):

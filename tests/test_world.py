@@ -24,8 +24,8 @@ def _tri(n: int = 4, dtype=torch.float64) -> torch.Tensor:
 
 
 @pytest.fixture(scope="module")
-def ref_world(world_mat_path) -> World:
-    return World.from_mat(world_mat_path)
+def ref_world(paper_world) -> World:
+    return paper_world
 
 
 def test_from_mat_reference(ref_world, world_mat_path):

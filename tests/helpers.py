@@ -1,4 +1,4 @@
-"""A synthetic eye for fast simulation tests: no world, no rendering (imported by the test modules)."""
+"""Helpers shared by the test modules: a synthetic eye (no world, no rendering) and error measures."""
 
 from __future__ import annotations
 
@@ -29,3 +29,8 @@ class SyntheticEye:
             xy = torch.stack([c * xy[..., 0] - s * xy[..., 1], s * xy[..., 0] + c * xy[..., 1]], dim=-1)
         a = 0.05 * (1 + torch.sin(xy[..., :1] * self.fx * 3 + xy[..., 1:2] * self.fy))
         return torch.cat([torch.full_like(a[..., :1], 0.65), a[..., 1:]], dim=-1)
+
+
+def rel_l1(a: torch.Tensor, ref: torch.Tensor) -> torch.Tensor:
+    """Per-view relative L1 error of ``a`` against ``ref``, both (B, K): (B,) float64."""
+    return (a.double() - ref.double()).abs().sum(1) / ref.double().abs().sum(1)
