@@ -64,7 +64,7 @@ from neuroant.config import FITTABLE_LV, ModelConfig
 from neuroant.sim import random as rng
 from neuroant.sim.records import STEP_DONE, STEP_LV, STEP_PIROUETTE, STEP_RANDOM, STEP_START, WalkRecord
 from neuroant.sim.schedule import is_pirouette, planned_schedule
-from neuroant.sim.walks import Brain
+from neuroant.sim.walks import Brain, _empty_records, _start
 
 # random streams within one step: the same as walks.py, so the draws agree
 _S_START, _S_RANDOM, _S_VM, _S_PI = 0, 1, 2, 3
@@ -362,23 +362,8 @@ def differentiable_walk(
         raise RolloutError(f"walk {walk + 1}: odour sigma must be > 0, got {sigma[0].item()}")
     draws = _StepDraws(keys, walk, {"random": (_S_RANDOM, 1), "vm": (_S_VM, 2), "pi": (_S_PI, 4)}, dt)
 
-    rec = {
-        "step_kind": torch.full((t_max + 1, B), STEP_DONE, dtype=torch.int8),
-        "active": torch.zeros(t_max + 1, B, dtype=torch.bool),
-        "weights": torch.zeros(t_max + 1, B, 3, dtype=dt),
-        "offset_rad": torch.zeros(t_max + 1, B, dtype=dt),
-        "offset_v_rad": torch.zeros(t_max + 1, B, dtype=dt),
-        "r_mbon": torch.zeros(t_max + 1, B, dtype=dt),
-        "pi_xy_m": torch.zeros(t_max + 1, B, 2, dtype=dt),
-    }
-
-    n_dirs = max(1, round(360.0 / wc.start_heading_step_deg))
-    u0 = rng.uniform(keys, rng.counter(walk, 0, _S_START), 1, dt)[:, 0]
-    heading = torch.floor(u0 * n_dirs) * math.radians(wc.start_heading_step_deg)
-    xy = wc.start_offset_m * _unit(heading)
-    pi_state = brain.pi.init_state(B, dtype=dt)
-    pi_state = pi_state._replace(home_xy_m=-xy.clone())
-    lv_state = brain.lv.init_state(B)
+    rec = _empty_records(t_max, B, dt, pose=False)  # poses are kept as lists (xs, hs) for autograd
+    xy, heading, pi_state, lv_state = _start(walk, brain, wc, keys, dt)
     done = torch.zeros(B, dtype=torch.bool)
     success = torch.zeros(B, dtype=torch.bool)
     n_steps = torch.zeros(B, dtype=torch.int64)

@@ -82,6 +82,34 @@ class LearningWalkResult:
                    mb_snapshots=payload["mb_snapshots"], keys=payload["keys"])
 
 
+def _empty_records(t_max: int, B: int, dt: torch.dtype, pose: bool = True) -> dict[str, torch.Tensor]:
+    """Time-first record buffers ``(t_max + 1, B, ...)`` of a walk (``pose``: with xy_m and heading_rad)."""
+    rec = {
+        "step_kind": torch.full((t_max + 1, B), STEP_DONE, dtype=torch.int8),
+        "active": torch.zeros(t_max + 1, B, dtype=torch.bool),
+        "weights": torch.zeros(t_max + 1, B, 3, dtype=dt),
+        "offset_rad": torch.zeros(t_max + 1, B, dtype=dt),
+        "offset_v_rad": torch.zeros(t_max + 1, B, dtype=dt),
+        "r_mbon": torch.zeros(t_max + 1, B, dtype=dt),
+        "pi_xy_m": torch.zeros(t_max + 1, B, 2, dtype=dt),
+    }
+    if pose:
+        rec = {"xy_m": torch.zeros(t_max + 1, B, 2, dtype=dt), "heading_rad": torch.zeros(t_max + 1, B, dtype=dt), **rec}
+    return rec
+
+
+def _start(walk: int, brain: "Brain", wc, keys: torch.Tensor, dt: torch.dtype):
+    """``(xy, heading, pi_state, lv_state)`` at the start: 1 mm out along a random multiple of 15 deg."""
+    B = keys.shape[0]
+    n_dirs = max(1, round(360.0 / wc.start_heading_step_deg))
+    u0 = rng.uniform(keys, rng.counter(walk, 0, _S_START), 1, dt)[:, 0]
+    heading = torch.floor(u0 * n_dirs) * math.radians(wc.start_heading_step_deg)
+    xy = wc.start_offset_m * _unit(heading)
+    pi_state = brain.pi.init_state(B, dtype=dt)
+    pi_state = pi_state._replace(home_xy_m=-xy.clone())  # the ant knows it left the nest
+    return xy, heading, pi_state, brain.lv.init_state(B)
+
+
 def _unit(angle: torch.Tensor) -> torch.Tensor:
     return torch.stack([torch.cos(angle), torch.sin(angle)], dim=-1)
 
@@ -122,26 +150,8 @@ def learning_walk(
     lvc = config.learning_vector
     t_max = int(torch.ceil(wc.fail_factor * planned.to(dt)).max())
 
-    rec = {
-        "xy_m": torch.zeros(t_max + 1, B, 2, dtype=dt),
-        "heading_rad": torch.zeros(t_max + 1, B, dtype=dt),
-        "step_kind": torch.full((t_max + 1, B), STEP_DONE, dtype=torch.int8),
-        "active": torch.zeros(t_max + 1, B, dtype=torch.bool),
-        "weights": torch.zeros(t_max + 1, B, 3, dtype=dt),
-        "offset_rad": torch.zeros(t_max + 1, B, dtype=dt),
-        "offset_v_rad": torch.zeros(t_max + 1, B, dtype=dt),
-        "r_mbon": torch.zeros(t_max + 1, B, dtype=dt),
-        "pi_xy_m": torch.zeros(t_max + 1, B, 2, dtype=dt),
-    }
-
-    # start 1 mm out along a random multiple of 15 deg
-    n_dirs = max(1, round(360.0 / wc.start_heading_step_deg))
-    u0 = rng.uniform(keys, rng.counter(walk, 0, _S_START), 1, dt)[:, 0]
-    heading = torch.floor(u0 * n_dirs) * math.radians(wc.start_heading_step_deg)
-    xy = wc.start_offset_m * _unit(heading)
-    pi_state = brain.pi.init_state(B, dtype=dt)
-    pi_state = pi_state._replace(home_xy_m=-xy.clone())  # the ant knows it left the nest
-    lv_state = brain.lv.init_state(B)
+    rec = _empty_records(t_max, B, dt)
+    xy, heading, pi_state, lv_state = _start(walk, brain, wc, keys, dt)
     done = torch.zeros(B, dtype=torch.bool)
     success = torch.zeros(B, dtype=torch.bool)
     n_steps = torch.zeros(B, dtype=torch.int64)
