@@ -20,17 +20,7 @@ MAX_DIFFERING_PIXELS = 1e-4
 
 
 @pytest.fixture(scope="module")
-def world(paper_world) -> World:
-    return paper_world
-
-
-@pytest.fixture(scope="module")
-def ref(reference_views) -> dict:
-    return reference_views
-
-
-@pytest.fixture(scope="module")
-def eyes(world) -> tuple[Eye, Eye]:
+def eyes(paper_world) -> tuple[Eye, Eye]:
     """(C, torch) eyes; skips outside CI when this machine cannot build the kernel."""
     try:
         load_kernel()
@@ -38,37 +28,37 @@ def eyes(world) -> tuple[Eye, Eye]:
         if os.environ.get("CI") == "true":
             pytest.fail(f"CI=true but the C kernel is unavailable: {err}")
         pytest.skip(f"no C kernel on this machine: {err}")
-    return Eye(world, backend="c"), Eye(world, backend="torch")
+    return Eye(paper_world, backend="c"), Eye(paper_world, backend="torch")
 
 
-def test_default_backend_is_c(world, eyes, monkeypatch):
+def test_default_backend_is_c(paper_world, eyes, monkeypatch):
     monkeypatch.delenv("NEUROANT_VISION_BACKEND", raising=False)
-    assert Eye(world).backend == "c" and eyes[0].backend == "c" and eyes[1].backend == "torch"
+    assert Eye(paper_world).backend == "c" and eyes[0].backend == "c" and eyes[1].backend == "torch"
 
 
-def test_c_matches_torch_on_reference_poses(eyes, ref):
+def test_c_matches_torch_on_reference_poses(eyes, reference_views):
     c, t = eyes
-    sky_c, sky_t = c.sky(ref["xy"], ref["heading"]), t.sky(ref["xy"], ref["heading"])
+    sky_c, sky_t = c.sky(reference_views["xy"], reference_views["heading"]), t.sky(reference_views["xy"], reference_views["heading"])
     differing = (sky_c != sky_t).double().mean()
     print(f"C vs torch sky masks, 160 reference poses: {differing:.2e} of pixels differ")
     assert differing <= MAX_DIFFERING_PIXELS, differing
     # Both agree with the reference panoramas equally well (torch: 0.99990).
-    agree = (sky_c == (ref["panorama"] == 255)).double().mean()
+    agree = (sky_c == (reference_views["panorama"] == 255)).double().mean()
     assert agree >= 0.9998, agree
-    rel = rel_l1(c.amplitudes(ref["xy"]), t.amplitudes(ref["xy"]))
+    rel = rel_l1(c.amplitudes(reference_views["xy"]), t.amplitudes(reference_views["xy"]))
     assert rel.max() <= 1e-5, rel.max()
 
 
-def test_huge_headings_wrap_as_torch(eyes, ref):
+def test_huge_headings_wrap_as_torch(eyes, reference_views):
     # Relative azimuths come from torch's float remainder; the kernel reproduces it exactly.
-    xy, heading = ref["xy"][:4], ref["heading"][:4]
+    xy, heading = reference_views["xy"][:4], reference_views["heading"][:4]
     for h in (heading + 1000.0, heading - 3e8, torch.full((4,), -math.pi)):
         assert (eyes[0].sky(xy, h) != eyes[1].sky(xy, h)).double().mean() <= MAX_DIFFERING_PIXELS
 
 
-def test_batch_equals_one_by_one_bit_identical(eyes, ref):
+def test_batch_equals_one_by_one_bit_identical(eyes, reference_views):
     c = eyes[0]
-    xy, heading = ref["xy"][:6], ref["heading"][:6]
+    xy, heading = reference_views["xy"][:6], reference_views["heading"][:6]
     sky, amp, z = c.sky(xy, heading), c.amplitudes(xy), c.moments(xy, heading)
     for i in range(6):
         one = slice(i, i + 1)
@@ -77,9 +67,9 @@ def test_batch_equals_one_by_one_bit_identical(eyes, ref):
         assert torch.equal(z[one], c.moments(xy[one], heading[one]))
 
 
-def test_results_independent_of_thread_count(eyes, ref):
+def test_results_independent_of_thread_count(eyes, reference_views):
     c = eyes[0]
-    xy, heading = ref["xy"][:5], ref["heading"][:5]
+    xy, heading = reference_views["xy"][:5], reference_views["heading"][:5]
     before = torch.get_num_threads()
     sky1, amp1 = c.sky(xy, heading), c.amplitudes(xy)
     try:
@@ -93,15 +83,15 @@ def test_results_independent_of_thread_count(eyes, ref):
 @pytest.mark.parametrize(
     "grid", [{"az_fov_deg": 180.0}, {"az_fov_deg": 90.0, "el_min_deg": 0.0}, {"deg_per_px": 5.0}, {"deg_per_px": 0.5}]
 )
-def test_other_grids_agree_with_torch(world, ref, eyes, grid):
-    xy, heading = ref["xy"][:3], ref["heading"][:3]
-    sky_c = Eye(world, backend="c", **grid).sky(xy, heading)
-    sky_t = Eye(world, backend="torch", **grid).sky(xy, heading)
+def test_other_grids_agree_with_torch(paper_world, reference_views, eyes, grid):
+    xy, heading = reference_views["xy"][:3], reference_views["heading"][:3]
+    sky_c = Eye(paper_world, backend="c", **grid).sky(xy, heading)
+    sky_t = Eye(paper_world, backend="torch", **grid).sky(xy, heading)
     assert sky_c.shape == sky_t.shape
     assert (sky_c != sky_t).double().mean() <= MAX_DIFFERING_PIXELS
     if grid.get("deg_per_px") == 5.0:  # (0.5 deg: the torch encoder's tables take seconds)
-        amp_c = Eye(world, backend="c", **grid).amplitudes(xy)
-        assert rel_l1(amp_c, Eye(world, backend="torch", **grid).amplitudes(xy)).max() <= 1e-5
+        amp_c = Eye(paper_world, backend="c", **grid).amplitudes(xy)
+        assert rel_l1(amp_c, Eye(paper_world, backend="torch", **grid).amplitudes(xy)).max() <= 1e-5
 
 
 def test_empty_and_invisible_worlds(eyes):
@@ -128,25 +118,25 @@ def test_build_writes_the_cache_atomically(eyes, monkeypatch, tmp_path):
 
 
 @pytest.mark.parametrize("cc", ["/nonexistent", "false"])
-def test_no_compiler_falls_back_to_torch_with_a_warning(world, monkeypatch, tmp_path, cc):
+def test_no_compiler_falls_back_to_torch_with_a_warning(paper_world, monkeypatch, tmp_path, cc):
     xy = torch.tensor([[0.3, -0.2], [1.5, 0.7]])
-    expected = Eye(world, backend="torch").amplitudes(xy)
+    expected = Eye(paper_world, backend="torch").amplitudes(xy)
     monkeypatch.setenv("CC", cc)
     monkeypatch.setenv("NEUROANT_CACHE_DIR", str(tmp_path / "cache"))
     monkeypatch.delenv("NEUROANT_VISION_BACKEND", raising=False)
     with pytest.warns(RuntimeWarning, match=f"C kernel unavailable.*{cc}"):
-        eye = Eye(world)
+        eye = Eye(paper_world)
     assert eye.backend == "torch" and torch.equal(eye.amplitudes(xy), expected)
     with pytest.raises(KernelUnavailableError, match=cc):
-        Eye(world, backend="c")
+        Eye(paper_world, backend="c")
     assert not (tmp_path / "cache").exists() or not any((tmp_path / "cache").iterdir())
 
 
-def test_backend_selection(world, monkeypatch):
+def test_backend_selection(paper_world, monkeypatch):
     monkeypatch.setenv("NEUROANT_VISION_BACKEND", "torch")
-    assert Eye(world).backend == "torch"
+    assert Eye(paper_world).backend == "torch"
     monkeypatch.setenv("NEUROANT_VISION_BACKEND", "gpu")
     with pytest.raises(VisionInputError, match="NEUROANT_VISION_BACKEND"):
-        Eye(world)
+        Eye(paper_world)
     with pytest.raises(VisionInputError, match="backend"):
-        Eye(world, backend="fortran")
+        Eye(paper_world, backend="fortran")
