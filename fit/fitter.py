@@ -55,16 +55,11 @@ class FitResult:
 
 def make_eye(settings: FitSettings, config):
     """The eye of ``settings.world`` ('default', 'empty' or a world file) with the config's vision."""
-    from neuroant.sim.eye import Eye
-    from neuroant.world import World, default_world
+    from neuroant.vision import WorldView
+    from neuroant.world import load_world
 
-    if settings.world in ("default", ""):
-        world = default_world(settings.world_seed)
-    elif settings.world == "empty":
-        world = World.empty()
-    else:
-        world = World.load(settings.world)
-    return Eye(world, eye_height_m=config.vision.eye_height_m, grid_spacing_m=config.vision.grid_spacing_m)
+    world = load_world(settings.world or None, settings.world_seed)
+    return WorldView(world, eye_height_m=config.vision.eye_height_m, grid_spacing_m=config.vision.grid_spacing_m)
 
 
 def _cosine_lr(step: int, total: int, final: float) -> float:

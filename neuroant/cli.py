@@ -15,19 +15,10 @@ import sys
 from pathlib import Path
 
 
-def _load_world(spec: str | None, seed: int = 0):
-    """A world from a path, ``'empty'``, or (``None``/``'default'``) the procedural default world."""
-    from neuroant.world import World, default_world
-
-    if spec is None or spec == "default":
-        return default_world(seed)
-    if spec == "empty":
-        return World.empty()
-    return World.load(spec)
-
-
 def _cmd_world(args: argparse.Namespace) -> int:
-    world = _load_world(None, args.seed)
+    from neuroant.world import load_world
+
+    world = load_world(None, args.seed)
     world.save(args.out)
     print(f"wrote {args.out}: {world.n_triangles} triangles (default world, seed {args.seed})")
     return 0
@@ -39,8 +30,9 @@ def _cmd_view(args: argparse.Namespace) -> int:
     import torch
 
     from neuroant.vision import render_sky
+    from neuroant.world import load_world
 
-    world = _load_world(args.world, args.seed)
+    world = load_world(args.world, args.seed)
     xy = torch.tensor([[args.x, args.y]], dtype=torch.float64)
     heading = torch.tensor([args.heading], dtype=torch.float64)
     sky = render_sky(world, xy, heading, eye_height_m=args.eye_height)[0].numpy()

@@ -19,8 +19,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from neuroant.errors import NeuroantError
 
-class ConfigError(ValueError):
+
+class ConfigError(NeuroantError, ValueError):
     """A configuration value is unknown, of the wrong type or out of range."""
 
 

@@ -28,16 +28,17 @@ from typing import Any, Mapping
 import torch
 
 from neuroant.config import ModelConfig
+from neuroant.errors import NeuroantError
 from neuroant.reproduce import QUICK_OVERRIDES
-from neuroant.sim.eye import Eye
-from neuroant.world import World, default_world
+from neuroant.vision import WorldView
+from neuroant.world import World, load_world
 
 __all__ = ["NotebookEnvError", "NotebookSession", "notebook_session"]
 
 _DEFAULT_OUT = "notebook_output"
 
 
-class NotebookEnvError(ValueError):
+class NotebookEnvError(NeuroantError, ValueError):
     """A notebook's name or one of its environment variables is invalid."""
 
 
@@ -70,7 +71,7 @@ class NotebookSession:
     @cached_property
     def world(self) -> World:
         """The world from ``world_path``, else ``default_world()``; loaded on first use."""
-        return World.load(self.world_path) if self.world_path is not None else default_world()
+        return load_world(self.world_path)
 
     def config(self, base: ModelConfig | None = None, **quick_overrides: dict[str, Any]) -> ModelConfig:
         """``base`` (default ``ModelConfig()``) for the full run; when quick, made small.
@@ -85,11 +86,11 @@ class NotebookSession:
         cfg = cfg.replace(**QUICK_OVERRIDES).replace(walks={"first_planned_steps": 30, "first_scan_interval": 8})
         return cfg.replace(**quick_overrides) if quick_overrides else cfg
 
-    def eye(self, cfg: ModelConfig, grid_spacing_m: float | None = None) -> Eye:
-        """An :class:`Eye` on ``world`` at ``cfg.vision.eye_height_m``; grid spacing from
+    def eye(self, cfg: ModelConfig, grid_spacing_m: float | None = None) -> WorldView:
+        """An :class:`~neuroant.vision.WorldView` on ``world`` at ``cfg.vision.eye_height_m``; grid spacing from
         ``cfg.vision.grid_spacing_m`` unless ``grid_spacing_m`` is given (0 = exact views)."""
         spacing = cfg.vision.grid_spacing_m if grid_spacing_m is None else grid_spacing_m
-        return Eye(self.world, eye_height_m=cfg.vision.eye_height_m, grid_spacing_m=spacing)
+        return WorldView(self.world, eye_height_m=cfg.vision.eye_height_m, grid_spacing_m=spacing)
 
     def show(self, path: str | Path) -> None:
         """Display a saved figure inline in Jupyter/IPython; print its path otherwise (a script)."""

@@ -24,17 +24,24 @@ import torch
 from neuroant import __version__
 from neuroant.analysis import figures as fig
 from neuroant.analysis import measures as ms
-from neuroant.analysis.report import Markdown, atomic_write_bytes, atomic_write_json, file_digest, write_csv
+from neuroant.analysis.report import (
+    Markdown,
+    atomic_write_bytes,
+    atomic_write_json,
+    file_digest,
+    write_csv,
+)
 from neuroant.analysis.statistics import pairwise_paired
 from neuroant.analysis.targets import load_targets
 from neuroant.brain import MushroomBody
 from neuroant.config import ModelConfig
+from neuroant.errors import NeuroantError
 from neuroant.presets import PRESETS, load_preset
-from neuroant.sim.eye import Eye
 from neuroant.sim.homing import HomingResult, homing_test
 from neuroant.sim.records import WalkRecord
 from neuroant.sim.walks import run_learning_walks
-from neuroant.world import World, default_world
+from neuroant.vision import WorldView
+from neuroant.world import World, load_world, resolve_world_name
 
 #: Overrides of ``--quick``: a small configuration for tests and first looks.
 QUICK_OVERRIDES: dict[str, dict[str, Any]] = {
@@ -45,7 +52,7 @@ QUICK_AGENTS = 3
 WALK_LABELS = ("LW1", "LW2", "LW3", "LW4", "LW5", "LW6", "LW7", "LW8")
 
 
-class ReproduceError(ValueError):
+class ReproduceError(NeuroantError, ValueError):
     """Bad arguments to ``reproduce`` or an output directory that cannot be resumed."""
 
 
@@ -116,18 +123,12 @@ class Setup:
 
 
 def _load_world(spec: str | None, config: ModelConfig) -> World:
-    if config.experiment.world == "empty" or spec == "empty":
-        return World.empty()
-    if spec is None or spec == "default":
-        if config.experiment.world not in ("default",):
-            return World.load(config.experiment.world)
-        return default_world(config.experiment.world_seed)
-    return World.load(spec)
+    return load_world(resolve_world_name(spec, config.experiment.world), config.experiment.world_seed)
 
 
-def _eye(world: World, config: ModelConfig, spacing: float | None = None) -> Eye:
+def _eye(world: World, config: ModelConfig, spacing: float | None = None) -> WorldView:
     s = config.vision.grid_spacing_m if spacing is None else spacing
-    return Eye(world, eye_height_m=config.vision.eye_height_m, grid_spacing_m=s)
+    return WorldView(world, eye_height_m=config.vision.eye_height_m, grid_spacing_m=s)
 
 
 def _records(payload: dict) -> list[WalkRecord]:

@@ -8,7 +8,7 @@ import torch
 
 
 class SyntheticEye:
-    """A smooth, position-dependent ZM-like field, rotatable about the nest like ``neuroant.sim.eye.Eye``.
+    """A smooth, position-dependent ZM-like field, rotatable about the nest like ``neuroant.vision.WorldView``.
 
     ``amplitudes(xy (..., 2)) -> (..., 81)`` float64; differentiable in xy (no in-place writes).
     """

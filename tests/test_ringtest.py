@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 import torch
+from helpers import SyntheticEye
 
 from neuroant import ringtest as rt
 from neuroant.analysis.report import to_jsonable
@@ -16,9 +17,8 @@ from neuroant.brain import MushroomBody
 from neuroant.config import ModelConfig
 from neuroant.sim import random as rng
 from neuroant.sim.homing import homing_test
+from neuroant.sim.records import SimError
 from neuroant.sim.walks import _S_VM, run_learning_walks
-from helpers import SyntheticEye
-
 
 TINY = {
     "walks": {"n_walks": 2, "first_planned_steps": 16, "first_scan_interval": 5},
@@ -78,7 +78,7 @@ def test_both_fusions_get_the_same_agents(paired):
 @pytest.mark.parametrize("fusion", ["vector", "ring"])
 def test_replay_reproduces_the_recorded_walk_exactly(paired, fusion):
     cfgs, eye, res = paired
-    reps = rt.replay_walks(res[fusion], eye, cfgs[fusion])
+    reps = rt.replay_walks(res[fusion], eye, cfgs[fusion], cfgs)
     for k, (rep, rec) in enumerate(zip(reps, res[fusion].records)):
         check = rt.replay_check(rep, rec, fusion)
         assert check["r_mbon"] == 0.0 and check["weights_norm"] == 0.0 and check["offset_rad"] == 0.0
@@ -100,7 +100,7 @@ def test_replay_reproduces_the_recorded_walk_exactly(paired, fusion):
 
 def test_step_agreement_summaries(paired):
     cfgs, eye, res = paired
-    reps = {f: rt.replay_walks(res[f], eye, cfgs[f]) for f in rt.FUSIONS}
+    reps = {f: rt.replay_walks(res[f], eye, cfgs[f], cfgs) for f in rt.FUSIONS}
     sa = rt.step_agreement(reps)
     n = sum(int(r.lv_step.sum()) for v in reps.values() for r in v)
     assert sa["all"]["n_steps"] == n
@@ -121,7 +121,7 @@ def test_continue_walks_in_the_same_eye_equals_the_full_run(paired):
     rot = rt.continue_walks(cfgs["ring"], lambda k: eye.rotated(math.pi / 2) if k >= 1 else eye, res["ring"], 1)
     assert torch.equal(rot.records[0].xy_m, res["ring"].records[0].xy_m)
     assert not torch.equal(rot.records[1].r_mbon, res["ring"].records[1].r_mbon)
-    with pytest.raises(rt.RingTestError, match="start_walk"):
+    with pytest.raises(SimError, match="start_walk"):
         rt.continue_walks(cfgs["ring"], lambda k: eye, res["ring"], 2)
 
 

@@ -17,10 +17,11 @@ import numpy as np
 import shapely
 import torch
 
+from neuroant.errors import NeuroantError
 from neuroant.sim.records import STEP_PIROUETTE, WalkRecord
 
 
-class MeasureError(ValueError):
+class MeasureError(NeuroantError, ValueError):
     """An input to a measure has the wrong shape, type or value; the message names it."""
 
 

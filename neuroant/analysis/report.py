@@ -20,8 +20,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from neuroant.errors import NeuroantError
 
-class ReportError(ValueError):
+
+class ReportError(NeuroantError, ValueError):
     """A report input is malformed; the message names it."""
 
 

@@ -16,8 +16,10 @@ import numpy as np
 import torch
 from scipy import stats as _st
 
+from neuroant.errors import NeuroantError
 
-class StatisticsError(ValueError):
+
+class StatisticsError(NeuroantError, ValueError):
     """A statistics input is malformed; the message names it."""
 
 

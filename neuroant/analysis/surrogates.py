@@ -36,9 +36,10 @@ import shapely
 import torch
 
 from neuroant.analysis import measures
+from neuroant.errors import NeuroantError
 
 
-class SurrogateError(ValueError):
+class SurrogateError(NeuroantError, ValueError):
     """An input to a surrogate has the wrong shape, type or value; the message names it."""
 
 

@@ -26,12 +26,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from neuroant.errors import NeuroantError
+
 STATISTICS = ("max_distance_m", "area_m2")
 COLUMNS = ("walk", "statistic", "mean", "sd", "relative_to", "source", "note")
 _FILE_NAME = "melophorus_bagoti.csv"
 
 
-class TargetsError(ValueError):
+class TargetsError(NeuroantError, ValueError):
     """A targets file is malformed; the message names the file, line and column."""
 
 

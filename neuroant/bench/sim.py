@@ -14,11 +14,11 @@ from pathlib import Path
 
 import torch
 
-from neuroant.config import ModelConfig
-from neuroant.sim.eye import Eye
-from neuroant.sim.homing import homing_test
 from neuroant.brain import MushroomBody
+from neuroant.config import ModelConfig
+from neuroant.sim.homing import homing_test
 from neuroant.sim.walks import run_learning_walks
+from neuroant.vision import WorldView
 from neuroant.world import World, default_world
 
 _PAPER_WORLD = Path(__file__).resolve().parents[2].parent / "shared" / "worlds" / "World.mat"
@@ -40,7 +40,7 @@ def main(argv: list[str] | None = None) -> int:
           f"homing eye grid {cfg.homing.grid_spacing_m} m")
     walk_t, walk_v, hom_t, hom_v = [], [], [], []
     for rep in range(args.repeats):
-        eye = Eye(world, cfg.vision.eye_height_m, cfg.vision.grid_spacing_m)
+        eye = WorldView(world, cfg.vision.eye_height_m, cfg.vision.grid_spacing_m)
         t0 = time.perf_counter()
         res, _ = run_learning_walks(cfg, eye, args.agents, seed=rep)
         dt = time.perf_counter() - t0
@@ -51,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
               f"agent-steps per walk {steps}")
         if args.no_homing:
             continue
-        heye = Eye(world, cfg.vision.eye_height_m, cfg.homing.grid_spacing_m)
+        heye = WorldView(world, cfg.vision.eye_height_m, cfg.homing.grid_spacing_m)
         t0 = time.perf_counter()
         h = homing_test([MushroomBody.from_snapshot(s) for s in res.mb_snapshots], heye, cfg, res.keys)
         dt = time.perf_counter() - t0

@@ -56,10 +56,16 @@ from typing import NamedTuple
 import torch
 from torch import nn
 
-from neuroant.config import ConfigError, PathIntegrationConfig, RingAttractorConfig, validate
+from neuroant.config import (
+    ConfigError,
+    PathIntegrationConfig,
+    RingAttractorConfig,
+    validate,
+)
+from neuroant.errors import NeuroantError
 
 
-class CentralComplexError(ValueError):
+class CentralComplexError(NeuroantError, ValueError):
     """An input to the central complex has the wrong shape, dtype or value."""
 
 

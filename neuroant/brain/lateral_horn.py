@@ -33,9 +33,10 @@ import torch
 from torch import nn
 
 from neuroant.config import ConfigError, LateralHornConfig, validate
+from neuroant.errors import NeuroantError
 
 
-class LateralHornInputError(ValueError):
+class LateralHornInputError(NeuroantError, ValueError):
     """An input to the lateral horn has the wrong shape or value."""
 
 

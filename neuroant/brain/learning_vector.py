@@ -45,9 +45,10 @@ from torch import nn
 
 from neuroant.brain.central_complex import RingAttractor, _configure, wrap_angle
 from neuroant.config import FITTABLE_LV, LearningVectorConfig, RingAttractorConfig
+from neuroant.errors import NeuroantError
 
 
-class LearningVectorError(ValueError):
+class LearningVectorError(NeuroantError, ValueError):
     """An input to the Learning-Vector layer has the wrong shape, dtype or value."""
 
 

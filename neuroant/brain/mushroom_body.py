@@ -40,6 +40,7 @@ import torch
 from torch import nn
 
 from neuroant.config import ConfigError, MushroomBodyConfig, validate
+from neuroant.errors import NeuroantError
 
 SURROGATES = ("straight_through", "soft")
 
@@ -50,7 +51,7 @@ _CHUNK_ELEMENTS = 1 << 22
 _ACC = torch.float64
 
 
-class MushroomBodyInputError(ValueError):
+class MushroomBodyInputError(NeuroantError, ValueError):
     """An input to the mushroom body has the wrong shape, dtype or contains NaN/inf."""
 
 

@@ -61,8 +61,16 @@ from neuroant.brain import LateralHorn, LearningVector, MushroomBody, PathIntegr
 from neuroant.brain import lateral_horn as lh_fn
 from neuroant.brain.learning_vector import LVInputs, probe_angles, visual_direction
 from neuroant.config import FITTABLE_LV, ModelConfig
+from neuroant.errors import NeuroantError
 from neuroant.sim import random as rng
-from neuroant.sim.records import STEP_DONE, STEP_LV, STEP_PIROUETTE, STEP_RANDOM, STEP_START, WalkRecord
+from neuroant.sim.records import (
+    STEP_DONE,
+    STEP_LV,
+    STEP_PIROUETTE,
+    STEP_RANDOM,
+    STEP_START,
+    WalkRecord,
+)
 from neuroant.sim.schedule import is_pirouette, planned_schedule
 from neuroant.sim.walks import Brain, _empty_records, _start
 
@@ -76,7 +84,7 @@ VISION_GRADIENTS = ("none", "surrogate")
 VISUAL_MODES = ("straight_through", "soft")
 
 
-class RolloutError(ValueError):
+class RolloutError(NeuroantError, ValueError):
     """An input to the differentiable rollout is inconsistent; the message names it."""
 
 

@@ -36,7 +36,7 @@ from neuroant.brain import LateralHorn, MushroomBody, RingAttractor
 from neuroant.brain.learning_vector import probe_angles, visual_direction
 from neuroant.config import ModelConfig
 from neuroant.sim import random as rng
-from neuroant.sim.eye import Eye
+from neuroant.vision import WorldView
 
 
 @dataclass
@@ -73,7 +73,7 @@ def release_points(config: ModelConfig) -> tuple[torch.Tensor, torch.Tensor]:
 
 def homing_test(
     stage_mbs: list[MushroomBody],
-    eye: Eye,
+    eye: WorldView,
     config: ModelConfig,
     keys: torch.Tensor,
     progress: bool = False,

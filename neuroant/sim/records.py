@@ -12,6 +12,13 @@ from dataclasses import dataclass, fields
 
 import torch
 
+from neuroant.errors import NeuroantError
+
+
+class SimError(NeuroantError, ValueError):
+    """A bad input to a walk, a homing test or a replay; the message names it."""
+
+
 # Step kinds, as stored in ``WalkRecord.step_kind``.
 STEP_DONE = -1  # agent finished (or padding after the end)
 STEP_START = -2  # t = 0: the start position, no step taken yet

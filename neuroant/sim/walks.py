@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Any, Callable
 
 import torch
 
@@ -32,9 +32,17 @@ from neuroant.brain import LateralHorn, LearningVector, MushroomBody, PathIntegr
 from neuroant.brain.learning_vector import LVInputs, probe_angles, visual_direction
 from neuroant.config import ModelConfig
 from neuroant.sim import random as rng
-from neuroant.sim.eye import Eye
-from neuroant.sim.records import STEP_DONE, STEP_LV, STEP_PIROUETTE, STEP_RANDOM, STEP_START, WalkRecord
+from neuroant.sim.records import (
+    STEP_DONE,
+    STEP_LV,
+    STEP_PIROUETTE,
+    STEP_RANDOM,
+    STEP_START,
+    SimError,
+    WalkRecord,
+)
 from neuroant.sim.schedule import is_pirouette, planned_schedule
+from neuroant.vision import WorldView
 
 # random streams within one step
 _S_START, _S_RANDOM, _S_VM, _S_PI = 0, 1, 2, 3
@@ -50,9 +58,13 @@ class Brain:
     lv: LearningVector
 
     @classmethod
-    def build(cls, config: ModelConfig, n_agents: int, generator: torch.Generator) -> "Brain":
+    def build(cls, config: ModelConfig, n_agents: int, generator: torch.Generator | None,
+              mb: MushroomBody | None = None) -> "Brain":
+        """New modules from ``config``; a new MB wired from ``generator`` unless ``mb`` is given."""
+        if mb is None:
+            mb = MushroomBody(n_agents=n_agents, generator=generator, config=config.mushroom_body)
         return cls(
-            mb=MushroomBody(n_agents=n_agents, generator=generator, config=config.mushroom_body),
+            mb=mb,
             lh=LateralHorn(config=config.lateral_horn),
             pi=PathIntegrator(config=config.path_integration),
             lv=LearningVector(config=config.learning_vector, ring_config=config.ring_attractor),
@@ -110,6 +122,14 @@ def _start(walk: int, brain: "Brain", wc, keys: torch.Tensor, dt: torch.dtype):
     return xy, heading, pi_state, brain.lv.init_state(B)
 
 
+def _progress_bar(progress: bool, desc: str):
+    if not progress:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=None, unit="agent-step", desc=desc, leave=False)
+
+
 def _unit(angle: torch.Tensor) -> torch.Tensor:
     return torch.stack([torch.cos(angle), torch.sin(angle)], dim=-1)
 
@@ -121,7 +141,7 @@ def _wrap(angle: torch.Tensor) -> torch.Tensor:
 def learning_walk(
     walk: int,
     brain: Brain,
-    eye: Eye,
+    eye: WorldView,
     config: ModelConfig,
     keys: torch.Tensor,
     planned: torch.Tensor,
@@ -262,12 +282,12 @@ def learning_walk(
 
 def run_learning_walks(
     config: ModelConfig,
-    eye: Eye,
+    eye: WorldView,
     n_agents: int,
     seed: int = 0,
     brain: Brain | None = None,
     keys: torch.Tensor | None = None,
-    eye_for_walk: Callable[[int], Eye] | None = None,
+    eye_for_walk: Callable[[int], WorldView] | None = None,
     progress: bool = False,
 ) -> tuple[LearningWalkResult, Brain]:
     """``config.walks.n_walks`` learning walks of ``n_agents`` agents; the MB carries over.
@@ -291,11 +311,7 @@ def run_learning_walks(
     if keys.shape[0] != n_agents:
         raise ValueError(f"keys has {keys.shape[0]} agents, expected {n_agents}")
 
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=None, unit="agent-step", desc="learning walks", leave=False)
+    bar = _progress_bar(progress, "learning walks")
     records, snapshots = [], []
     prev_steps = prev_scans = None
     for k in range(config.walks.n_walks):
@@ -311,3 +327,38 @@ def run_learning_walks(
     if bar is not None:
         bar.close()
     return LearningWalkResult(records=records, mb_snapshots=snapshots, keys=keys), brain
+
+
+def continue_walks(
+    config: ModelConfig,
+    eye_for_walk: Callable[[int], Any],
+    base: LearningWalkResult,
+    start_walk: int,
+    progress: bool = False,
+) -> LearningWalkResult:
+    """Walks ``start_walk..K-1`` (0-based) of ``base``'s agents again, each in ``eye_for_walk(k)``.
+
+    Walks before ``start_walk`` are ``base``'s; the MB starts from ``base``'s snapshot after walk
+    ``start_walk - 1`` and the adaptive schedule from that walk's steps and scans. The random
+    streams are keyed by (agent, walk, step), so with the same eye this reproduces ``base``
+    bit for bit (a test checks it); the cost is that of the continued walks only.
+    """
+    K = config.walks.n_walks
+    if not 1 <= start_walk < K:
+        raise SimError(f"start_walk must lie in 1..{K - 1}, got {start_walk}")
+    if len(base.records) != K:
+        raise SimError(f"base has {len(base.records)} walks, the config {K}")
+    B = base.keys.shape[0]
+    brain = Brain.build(config, B, None, mb=MushroomBody.from_snapshot(base.mb_snapshots[start_walk - 1]))
+    records, snapshots = list(base.records[:start_walk]), list(base.mb_snapshots[:start_walk])
+    bar = _progress_bar(progress, f"walks {start_walk + 1}-{K}")
+    for k in range(start_walk, K):
+        prev = records[-1]
+        planned, interval = planned_schedule(config.walks, k, B, prev.n_steps, prev.n_scans)
+        rec = learning_walk(k, brain, eye_for_walk(k), config, base.keys, planned, interval,
+                            on_step=bar.update if bar is not None else None)
+        records.append(rec)
+        snapshots.append(brain.mb.snapshot())
+    if bar is not None:
+        bar.close()
+    return LearningWalkResult(records=records, mb_snapshots=snapshots, keys=base.keys)

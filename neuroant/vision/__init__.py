@@ -10,6 +10,8 @@
 - :func:`zernike_moments` -- complex moments for a heading, reference phase convention.
 - :func:`reference_moments`, :func:`wrap_disc`, :func:`disc_moments` -- the reference pipeline.
 - :class:`AmplitudeGrid` -- lazily tabulated, bilinearly interpolated amplitudes (differentiable in xy).
+- :class:`WorldView` -- what agents see: amplitudes at positions, rendered or from a grid, in a
+  world optionally rotated about the nest (the object the simulation reads views from).
 
 Many medium-sized tensor ops: on a CPU shared with other busy processes, torch's multi-threaded
 ops stall badly (10x); ``torch.set_num_threads(1)`` is then the faster setting. The C kernel
@@ -19,13 +21,20 @@ runs on ``torch.get_num_threads()`` threads of its own.
 from neuroant.vision.eye import Eye, render_sky, zernike_amplitudes, zernike_moments
 from neuroant.vision.geometry import PanoramaSpec, VisionInputError
 from neuroant.vision.grid import AmplitudeGrid
-from neuroant.vision.zernike import disc_moments, reference_moments, wrap_disc, zernike_orders
+from neuroant.vision.world_view import WorldView
+from neuroant.vision.zernike import (
+    disc_moments,
+    reference_moments,
+    wrap_disc,
+    zernike_orders,
+)
 
 __all__ = [
     "AmplitudeGrid",
     "Eye",
     "PanoramaSpec",
     "VisionInputError",
+    "WorldView",
     "disc_moments",
     "reference_moments",
     "render_sky",

@@ -7,8 +7,10 @@ from dataclasses import dataclass
 
 import torch
 
+from neuroant.errors import NeuroantError
 
-class VisionInputError(ValueError):
+
+class VisionInputError(NeuroantError, ValueError):
     """A vision input is malformed; the message names the bad argument."""
 
 

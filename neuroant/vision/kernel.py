@@ -31,6 +31,7 @@ from pathlib import Path
 
 import torch
 
+from neuroant.errors import NeuroantError
 from neuroant.vision.geometry import PanoramaSpec, VisionInputError
 from neuroant.vision.render import _MIN_AREA_CCW, _MIN_AREA_CW, Coverage, Vertices
 
@@ -48,7 +49,7 @@ _TASKS_PER_THREAD = 4
 _ROW_BUCKET = 8
 
 
-class KernelUnavailableError(RuntimeError):
+class KernelUnavailableError(NeuroantError, RuntimeError):
     """The C kernel could not be built or loaded; the message says why."""
 
 

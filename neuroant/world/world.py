@@ -30,8 +30,10 @@ from typing import Any
 import numpy as np
 import torch
 
+from neuroant.errors import NeuroantError
 
-class WorldError(ValueError):
+
+class WorldError(NeuroantError, ValueError):
     """A world file or triangle array is malformed; the message names the bad input."""
 
 

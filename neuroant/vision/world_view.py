@@ -1,4 +1,4 @@
-"""The agent's eye: positions in, Zernike amplitudes (the VPN input) out.
+"""What the agents see of a world: positions in, Zernike amplitudes (the VPN input) out.
 
 Wraps :func:`neuroant.vision.zernike_amplitudes` (exact, rendered per view) or, when a grid
 spacing is given, :class:`neuroant.vision.AmplitudeGrid` (cached and bilinearly interpolated;
@@ -13,12 +13,12 @@ import math
 
 import torch
 
-from neuroant.vision import AmplitudeGrid
-from neuroant.vision import Eye as _VisionEye
+from neuroant.vision.eye import Eye as _VisionEye
+from neuroant.vision.grid import AmplitudeGrid
 from neuroant.world import World
 
 
-class Eye:
+class WorldView:
     """Amplitudes ``(..., 81)`` at positions ``(..., 2)`` (metres) in ``world``.
 
     Args:
@@ -48,9 +48,9 @@ class Eye:
             self._grid = AmplitudeGrid(self._vision, spacing_m=grid_spacing_m, max_tiles=max_tiles) if grid_spacing_m > 0 else None
         self.n_views = 0  # views requested so far (for benchmarks)
 
-    def rotated(self, rotation_rad: float) -> "Eye":
+    def rotated(self, rotation_rad: float) -> "WorldView":
         """The same eye in the world rotated about the nest by ``rotation_rad`` (shares the cache)."""
-        return Eye(self.world, self.eye_height_m, self.grid_spacing_m, self.rotation_rad + rotation_rad,
+        return WorldView(self.world, self.eye_height_m, self.grid_spacing_m, self.rotation_rad + rotation_rad,
                    max_tiles=self._grid.max_tiles if self._grid is not None else 16384, _shared=(self._vision, self._grid))
 
     def amplitudes(self, xy_m: torch.Tensor) -> torch.Tensor:

@@ -1,0 +1,36 @@
+"""The one rule that turns a world name into a :class:`~neuroant.world.World`.
+
+A world is named by the command line (``--world``) and by an experiment's config
+(``experiment.world``). Names: ``'default'`` (the procedural world of ``seed``), ``'empty'`` (no
+objects), or a path to a ``.mat`` / mesh / ``.npz`` file. The config's ``'empty'`` wins over the
+command line, because an empty world is what that experiment *is* (the empty-world preset run
+with ``--world World.mat`` must still see no objects); otherwise the command line wins.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from neuroant.world.procedural import default_world
+from neuroant.world.world import World, WorldError
+
+DEFAULT, EMPTY = "default", "empty"
+
+
+def resolve_world_name(cli: str | None, config: str = DEFAULT) -> str:
+    """The world a run uses: ``'empty'`` if the config says so, else ``cli``, else ``config``."""
+    if config == EMPTY:
+        return EMPTY
+    return config if cli is None else cli
+
+
+def load_world(name: str | Path | None = None, seed: int = 0) -> World:
+    """The world ``name`` (``None`` means ``'default'``); ``seed`` seeds the procedural default world."""
+    name = DEFAULT if name is None else str(name)
+    if name == DEFAULT:
+        return default_world(seed)
+    if name == EMPTY:
+        return World.empty()
+    if not name.strip():
+        raise WorldError("world name is empty: give 'default', 'empty' or a path to a world file")
+    return World.load(name)
