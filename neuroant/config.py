@@ -139,6 +139,7 @@ class LearningVectorConfig:
         0.0, "> 0: smooth clips and ramps (softplus/sigmoid at this temperature) for fitting; 0 = the paper's hard maps"
     )
     fitted: list = _f([], "names of the constants above registered as nn.Parameter (fitted); the rest are buffers")
+    cues: list = _f(["odour", "pi", "vision"], "the cues fused, by name in the cue registry (neuroant.brain.cues), in this order")
 
 
 # --------------------------------------------------------------------------------------------
@@ -321,6 +322,9 @@ def validate(cfg: Any, prefix: str = "") -> None:
             if f.name == "fitted":
                 _check_fitted(path, value)
                 continue
+            if f.name == "cues":
+                _check_cues(path, value)
+                continue
             if not value:
                 raise ConfigError(f"{path} must not be empty")
             for i, v in enumerate(value):
@@ -342,6 +346,17 @@ FITTABLE_LV = (
     "scale_o", "scale_pi", "pi_slope", "scale_v", "window_k", "window_init_mean", "cap",
     "weight_o_gain", "weight_v_gain", "weight_pi_base",
 )  # fmt: skip
+
+
+def _check_cues(path: str, names: list) -> None:
+    from neuroant.brain import cues
+
+    if not all(isinstance(n, str) for n in names):
+        raise ConfigError(f"{path} = {names!r} must be a list of cue names")
+    try:
+        cues.resolve(names)
+    except cues.CueError as e:
+        raise ConfigError(f"{path}: {e}") from None
 
 
 def _check_fitted(path: str, names: list) -> None:

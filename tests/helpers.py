@@ -34,3 +34,16 @@ class SyntheticEye:
 def rel_l1(a: torch.Tensor, ref: torch.Tensor) -> torch.Tensor:
     """Per-view relative L1 error of ``a`` against ``ref``, both (B, K): (B,) float64."""
     return (a.double() - ref.double()).abs().sum(1) / ref.double().abs().sum(1)
+
+
+def same(a, b) -> bool:
+    """Bit-for-bit equality of two tensors (NaN equals NaN: records hold NaN where no value exists),
+    or of two equal non-tensors."""
+    if not isinstance(a, torch.Tensor):
+        return a == b
+    if a.shape != b.shape or a.dtype != b.dtype:
+        return False
+    if a.is_floating_point():
+        both_nan = torch.isnan(a) & torch.isnan(b)
+        return bool((both_nan | (a == b)).all())
+    return torch.equal(a, b)

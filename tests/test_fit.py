@@ -32,13 +32,12 @@ from neuroant.sim.differentiable import (
     RolloutError,
     RolloutOptions,
     WalkValues,
-    _StepDraws,
     build_population,
     population_keys,
     rollout,
 )
 from neuroant.sim.walks import Brain, run_learning_walks
-from helpers import SyntheticEye
+from helpers import SyntheticEye, same
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -54,7 +53,7 @@ def _model(**sections) -> dict:
 def _same_records(a, b) -> None:
     for name in ("xy_m", "heading_rad", "step_kind", "active", "weights", "offset_rad", "r_mbon", "pi_xy_m",
                  "n_steps", "n_scans", "planned_steps", "success"):  # fmt: skip
-        assert torch.equal(getattr(a, name), getattr(b, name)), name
+        assert same(getattr(a, name), getattr(b, name)), name
 
 
 # ----------------------------------------------------------------------------- the rollout is the walk
@@ -90,11 +89,12 @@ def test_rollout_reproduces_run_learning_walks_with_every_surrogate_on():
                 values=WalkValues(*(v.clone().requires_grad_(True) for v in WalkValues.from_config(cfg))))  # fmt: skip
 
 
-def test_step_draws_equal_the_counter_based_streams():
+def test_block_draws_equal_the_counter_based_streams():
     keys = rng.agent_keys(4, torch.Generator().manual_seed(0))
-    draws = _StepDraws(keys, 2, {"a": (3, 4)})
+    draws = rng.BlockDraws(keys, 2, {"a": rng.Stream(3, 4), "vm": rng.Stream(5, 36, step_offset=1)})
     for t in (0, 1, 127, 128, 300, 5):
         assert torch.equal(draws.uniform("a", t), rng.uniform(keys, rng.counter(2, t, 3), 4))
+        assert torch.equal(draws.von_mises("vm", t, 15.0), rng.von_mises(keys, rng.counter(2, t + 1, 5), 15.0))
     assert torch.equal(draws.normal("a", 9), rng.normal(keys, rng.counter(2, 9, 3), 2))
 
 

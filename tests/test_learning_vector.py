@@ -28,10 +28,8 @@ def _inputs(B=1, f_o=0.3, theta_o=0.0, f_v=0.5, theta_v=PI, r_mbon=400.0, r_pi=0
         v = torch.as_tensor(v, dtype=dtype)
         return v.expand(B).clone() if v.dim() == 0 else v
 
-    return LVInputs(
-        f_o=t(f_o), theta_o_rad=t(theta_o), f_v=t(f_v), theta_v_rad=t(theta_v), r_mbon=t(r_mbon),
-        r_pi_m=t(r_pi), theta_pi_rad=t(theta_pi), d_k_m=t(d_k), homing=t(homing, torch.bool),
-    )  # fmt: skip
+    cues = {"odour": (t(f_o), t(theta_o)), "pi": (t(0.0), t(theta_pi)), "vision": (t(f_v), t(theta_v))}
+    return LearningVector().inputs(cues, r_mbon=t(r_mbon), r_pi_m=t(r_pi), d_k_m=t(d_k), homing=t(homing, torch.bool))
 
 
 def _lv(**overrides) -> LearningVector:
@@ -78,8 +76,8 @@ def test_offset_pi_breakpoints():
     d_k = 0.65
     r = torch.tensor([0.0, d_k, 2 * d_k, 3 * d_k, 0.5 * d_k], dtype=F64)
     out = lv(lv.init_state(5, F64), _inputs(B=5, r_pi=r, d_k=d_k))
-    _close(out.offset_pi_rad, [PI, PI / 2, 0.0, 0.0, 3 * PI / 4])
-    _close(out.offset_o_rad, torch.full((5,), 0.3 * PI, dtype=F64))
+    _close(out.offsets_rad[:, 1], [PI, PI / 2, 0.0, 0.0, 3 * PI / 4])
+    _close(out.offsets_rad[:, 0], torch.full((5,), 0.3 * PI, dtype=F64))
 
 
 def test_offset_visual_breakpoints_population_sd():
@@ -174,11 +172,14 @@ def test_batch_equals_one_by_one_and_input_errors():
     for b in range(B):
         one = lv(LVState(*(v[b : b + 1] for v in state)), LVInputs(*(v[b : b + 1] for v in x)))
         for got, want in zip(one, batch):
-            torch.testing.assert_close(got[0], want[b])
+            if want is not None:  # bump_activity: ring fusion only
+                torch.testing.assert_close(got[0], want[b])
     with pytest.raises(LearningVectorError, match="homing"):
         lv(state, x._replace(homing=torch.zeros(B)))
-    with pytest.raises(LearningVectorError, match="f_v"):
-        lv(state, x._replace(f_v=torch.zeros(B + 1, dtype=F64)))
+    with pytest.raises(LearningVectorError, match="familiarity"):
+        lv(state, x._replace(familiarity=torch.zeros(B + 1, 3, dtype=F64)))
+    with pytest.raises(LearningVectorError, match="cue_on"):
+        lv(state, x._replace(cue_on=torch.ones(B, 3)))
     with pytest.raises(LearningVectorError, match="d_k_m"):
         lv(state, x._replace(d_k_m=torch.zeros(B, dtype=F64)))
     with pytest.raises(LearningVectorError, match="r_mbon"):

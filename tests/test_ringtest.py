@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 import torch
-from helpers import SyntheticEye
+from helpers import SyntheticEye, same
 
 from neuroant import ringtest as rt
 from neuroant.analysis.report import to_jsonable
@@ -18,7 +18,8 @@ from neuroant.config import ModelConfig
 from neuroant.sim import random as rng
 from neuroant.sim.homing import homing_test
 from neuroant.sim.records import SimError
-from neuroant.sim.walks import _S_VM, run_learning_walks
+from neuroant.sim.policies import WALK_STREAMS
+from neuroant.sim.walks import run_learning_walks
 
 TINY = {
     "walks": {"n_walks": 2, "first_planned_steps": 16, "first_scan_interval": 5},
@@ -88,7 +89,7 @@ def test_replay_reproduces_the_recorded_walk_exactly(paired, fusion):
         for t in range(rec.xy_m.shape[0] - 1):
             m = rep.lv_step[t + 1]
             if bool(m.any()):
-                delta = rng.von_mises(res[fusion].keys, rng.counter(k, t, _S_VM), kappa)
+                delta = rng.von_mises(res[fusion].keys, rng.counter(k, t, WALK_STREAMS["heading"].id), kappa)
                 err = rt.wrap_angle(rep.theta_lv_rad[fusion][t + 1] + delta - rec.heading_rad[t + 1])[m].abs()
                 assert float(err.max()) < 1e-9
                 n_lv += int(m.sum())
@@ -120,7 +121,7 @@ def test_continue_walks_in_the_same_eye_equals_the_full_run(paired):
     # a rotated world changes the continued walk only
     rot = rt.continue_walks(cfgs["ring"], lambda k: eye.rotated(math.pi / 2) if k >= 1 else eye, res["ring"], 1)
     assert torch.equal(rot.records[0].xy_m, res["ring"].records[0].xy_m)
-    assert not torch.equal(rot.records[1].r_mbon, res["ring"].records[1].r_mbon)
+    assert not same(rot.records[1].r_mbon, res["ring"].records[1].r_mbon)
     with pytest.raises(SimError, match="start_walk"):
         rt.continue_walks(cfgs["ring"], lambda k: eye, res["ring"], 2)
 

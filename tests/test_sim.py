@@ -13,7 +13,7 @@ from neuroant.sim.homing import homing_test
 from neuroant.sim.records import STEP_DONE, STEP_LV, STEP_PIROUETTE, STEP_RANDOM, STEP_START
 from neuroant.sim.schedule import is_pirouette, planned_schedule
 from neuroant.sim.walks import Brain, run_learning_walks
-from helpers import SyntheticEye
+from helpers import SyntheticEye, same
 
 
 def _tiny(**walks) -> ModelConfig:
@@ -156,7 +156,7 @@ def test_same_seed_same_walks_bit_for_bit(tiny_run):
     res2, _ = run_learning_walks(cfg, SyntheticEye(), 2, seed=3)
     for a, b in zip(res.records, res2.records):
         for name, v in a.to_dict().items():
-            assert torch.equal(v, b.to_dict()[name]), name
+            assert same(v, b.to_dict()[name]), name
     res3, _ = run_learning_walks(cfg, SyntheticEye(), 2, seed=4)
     assert not torch.equal(res.records[0].xy_m[:20], res3.records[0].xy_m[:20])
 
@@ -175,7 +175,7 @@ def test_batch_equals_agents_one_by_one():
             assert n == int(ra.n_steps[0]), (b, w)
             for name in ("xy_m", "heading_rad", "step_kind", "weights", "offset_rad", "r_mbon", "pi_xy_m"):
                 x, y = getattr(rb, name)[: n + 1, b], getattr(ra, name)[: n + 1, 0]
-                assert torch.equal(x, y), (b, w, name)
+                assert same(x, y), (b, w, name)
 
 
 def test_bad_arguments_are_rejected():

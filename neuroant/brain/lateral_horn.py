@@ -218,8 +218,12 @@ class LateralHorn(nn.Module):
         """theta_O ``(B,)`` at ``xy_m (B, 2)`` by ``config.direction``."""
         return self(xy_m, sigma_m).direction_rad
 
-    def forward(self, xy_m: torch.Tensor, sigma_m: torch.Tensor | float | None = None) -> LHOutput:
-        """``LHOutput(familiarity (B,), direction_rad (B,))`` for agents at ``xy_m (B, 2)``."""
+    def forward(self, xy_m: torch.Tensor, sigma_m: torch.Tensor | float | None = None, surrogate: bool = False) -> LHOutput:
+        """``LHOutput(familiarity (B,), direction_rad (B,))`` for agents at ``xy_m (B, 2)``.
+
+        ``surrogate``: the ``'sampling'`` argmax keeps its value but takes the gradient of the
+        ``'soft_argmax'`` direction (straight-through, for fitting); no effect otherwise.
+        """
         self._check_xy(xy_m)
         if xy_m.dim() != 2:
             raise LateralHornInputError(f"xy_m has shape {tuple(xy_m.shape)}; expected (B, 2)")
@@ -235,7 +239,11 @@ class LateralHorn(nn.Module):
         probes = xy_m[:, None, :] + step  # (B, n, 2)
         sigma_p = sigma[..., None] if isinstance(sigma, torch.Tensor) else sigma
         if c.direction == "sampling":
-            theta = sampling_direction(self._log_concentration(probes, sigma_p), angles)
+            log_c_p = self._log_concentration(probes, sigma_p)
+            theta = sampling_direction(log_c_p, angles)
+            if surrogate:
+                soft = soft_argmax_direction(torch.exp(log_c_p), c_here, angles, c.soft_temperature)
+                theta = theta + (soft - soft.detach())  # exactly the argmax forward
         else:
             c_probe = self._concentration(probes, sigma_p)
             theta = soft_argmax_direction(c_probe, c_here, angles, c.soft_temperature)

@@ -43,6 +43,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from neuroant.brain import cues as cue_registry
 from neuroant.brain.central_complex import RingAttractor, _configure, wrap_angle
 from neuroant.config import FITTABLE_LV, LearningVectorConfig, RingAttractorConfig
 from neuroant.errors import NeuroantError
@@ -60,25 +61,34 @@ class LVState(NamedTuple):
 
 
 class LVInputs(NamedTuple):
-    """One step's cues, all ``(B,)``: familiarities, directions (rad), novelty, PI distance and D_k (m), homing (bool)."""
+    """One step's cues for ``B`` agents and the layer's ``C`` cues (in ``LearningVector.cues`` order).
 
-    f_o: torch.Tensor
-    theta_o_rad: torch.Tensor
-    f_v: torch.Tensor
-    theta_v_rad: torch.Tensor
+    ``familiarity (B, C)`` and ``direction_rad (B, C)`` per cue; ``r_mbon`` (the view's novelty, for
+    L_V's window), ``r_pi_m`` (the home vector's length) and ``d_k_m`` (the walk's D_k), all
+    ``(B,)``; ``homing (B,)`` bool, the walk's homing phase (the fallback cue takes weight 1, the
+    offset is off); ``cue_on (B, C)`` bool, False for a cue the agent cannot use (its weight is 0:
+    the displaced agent's PI in the homing test); ``offset_on (B,)`` bool, False to switch the
+    offset off outside the homing phase. Build them with :meth:`LearningVector.inputs`.
+    """
+
+    familiarity: torch.Tensor
+    direction_rad: torch.Tensor
     r_mbon: torch.Tensor
     r_pi_m: torch.Tensor
-    theta_pi_rad: torch.Tensor
     d_k_m: torch.Tensor
     homing: torch.Tensor
+    cue_on: torch.Tensor
+    offset_on: torch.Tensor
 
 
 class LVOutput(NamedTuple):
     """The layer's read-out, ``(B,)`` unless noted.
 
-    ``weights (B, 3)`` = raw (alpha, beta, gamma) = (odour, PI, vision); ``weights_norm (B, 3)``
-    sum to 1; ``offset_rad`` is the combined L (0 in the homing phase); ``offset_o/pi/v_rad`` the
-    per-cue maps (computed in the homing phase too); ``homing_vector (B, 2)``.
+    ``weights (B, C)`` the raw weights of the layer's cues (alpha, beta, gamma for odour, PI,
+    vision); ``weights_norm (B, C)`` sum to 1; ``offset_rad`` is the combined L (0 in the homing
+    phase); ``offsets_rad (B, C)`` the per-cue maps (computed in the homing phase too);
+    ``offset_v_rad`` the visual map L_V (0 without a vision cue); ``homing_vector (B, 2)``;
+    ``bump_activity`` the ring's activity for theta_H ``(B, N)`` with ring fusion, else None.
     """
 
     theta_h_rad: torch.Tensor
@@ -86,10 +96,10 @@ class LVOutput(NamedTuple):
     weights: torch.Tensor
     weights_norm: torch.Tensor
     offset_rad: torch.Tensor
-    offset_o_rad: torch.Tensor
-    offset_pi_rad: torch.Tensor
+    offsets_rad: torch.Tensor
     offset_v_rad: torch.Tensor
     homing_vector: torch.Tensor
+    bump_activity: torch.Tensor | None = None
 
 
 # --------------------------------------------------------------------------------------------
@@ -155,15 +165,24 @@ def offset_pi(
 
 
 def cue_weights(
-    f_o: torch.Tensor, f_v: torch.Tensor, homing: torch.Tensor,
-    weight_o_gain: torch.Tensor, weight_v_gain: torch.Tensor, weight_pi_base: torch.Tensor, tau: float = 0.0,
+    familiarity: torch.Tensor, cues, lv, homing: torch.Tensor, cue_on: torch.Tensor, tau: float = 0.0,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Raw weights ``(B, 3)`` = (alpha, beta, gamma) (beta = 1 when homing) and the normalised ones."""
-    alpha = weight_o_gain * f_o
-    gamma = weight_v_gain * f_v
-    beta = _relu(weight_pi_base - alpha - gamma, tau)
-    beta = torch.where(homing, torch.ones_like(beta), beta)
-    w = torch.stack([alpha, beta, gamma], dim=-1)
+    """Raw weights ``(B, C)`` by each cue's rule, and the normalised ones.
+
+    The fallback cue (PI) gets ``max(rule - sum of the others, 0)`` (the others subtracted in cue
+    order), and 1 in the homing phase; cues with ``cue_on (B, C)`` False weigh 0.
+    """
+    raw = [None if c.fallback else c.weight(familiarity[:, i], lv) for i, c in enumerate(cues)]
+    for i, c in enumerate(cues):
+        if c.fallback:
+            rest = c.weight(familiarity[:, i], lv)
+            for w in raw:
+                if w is not None:
+                    rest = rest - w
+            w_fb = _relu(rest, tau)
+            raw[i] = torch.where(homing, torch.ones_like(w_fb), w_fb)
+    w = torch.stack([torch.as_tensor(v, dtype=familiarity.dtype).expand(familiarity.shape[0]) for v in raw], dim=-1)
+    w = torch.where(cue_on, w, torch.zeros_like(w))
     total = w.sum(dim=-1, keepdim=True)
     pos = total > 0
     w_norm = torch.where(pos, w / torch.where(pos, total, torch.ones_like(total)), torch.zeros_like(w))
@@ -171,11 +190,12 @@ def cue_weights(
 
 
 def combined_offset(
-    w_norm: torch.Tensor, offsets: torch.Tensor, homing: torch.Tensor, cap: torch.Tensor, tau: float = 0.0
+    w_norm: torch.Tensor, offsets: torch.Tensor, off: torch.Tensor, cap: torch.Tensor, tau: float = 0.0
 ) -> torch.Tensor:
-    """``L = A_c min(sum w' L_cue, cap)``, ``A_c = 0`` in the homing phase; ``offsets (B, 3)`` = (L_O, L_PI, L_V)."""
+    """``L = A_c min(sum w' L_cue, cap)``, ``A_c = 0`` where ``off (B,)`` (the homing phase, or the
+    offset switched off); ``offsets (B, C)`` the per-cue maps."""
     L = _min_cap((w_norm * offsets).sum(dim=-1), cap, tau)
-    return torch.where(homing, torch.zeros_like(L), L)
+    return torch.where(off, torch.zeros_like(L), L)
 
 
 def visual_direction(
@@ -256,6 +276,26 @@ class LearningVector(nn.Module):
                 self.register_buffer(name, value)
         self.register_buffer("rotation_sign", torch.tensor(float(cfg.rotation_sign), dtype=torch.float64))
         self.ring = RingAttractor(ring_config) if cfg.fusion == "ring_attractor" else None
+        try:
+            self.cues = cue_registry.resolve(cfg.cues)
+        except cue_registry.CueError as e:
+            raise LearningVectorError(f"learning_vector.cues: {e}") from None
+        self.cue_names = tuple(c.name for c in self.cues)
+
+    def inputs(self, cues: dict, r_mbon: torch.Tensor, r_pi_m: torch.Tensor, d_k_m: torch.Tensor,
+               homing: torch.Tensor, cue_on: torch.Tensor | None = None,
+               offset_on: torch.Tensor | None = None) -> LVInputs:
+        """:class:`LVInputs` from ``cues``: name -> ``(familiarity (B,), direction_rad (B,))``, stacked
+        in the layer's cue order (every cue of the layer must be given)."""
+        missing = [n for n in self.cue_names if n not in cues]
+        if missing:
+            raise LearningVectorError(f"inputs: no value for cue(s) {missing} (the layer fuses {list(self.cue_names)})")
+        B = homing.shape[0]
+        fam = torch.stack([torch.as_tensor(cues[n][0], dtype=r_mbon.dtype).expand(B) for n in self.cue_names], dim=-1)
+        ang = torch.stack([torch.as_tensor(cues[n][1], dtype=r_mbon.dtype).expand(B) for n in self.cue_names], dim=-1)
+        on = torch.ones(B, len(self.cues), dtype=torch.bool) if cue_on is None else cue_on
+        off_on = torch.ones(B, dtype=torch.bool) if offset_on is None else offset_on
+        return LVInputs(fam, ang, r_mbon, r_pi_m, d_k_m, homing, on, off_on)
 
     # ---- state ------------------------------------------------------------------------------
     def init_state(self, batch: int, dtype: torch.dtype | None = None, device=None) -> LVState:
@@ -285,30 +325,34 @@ class LearningVector(nn.Module):
     def _check(self, state: LVState, x: LVInputs) -> None:
         if not isinstance(x, LVInputs):
             raise LearningVectorError(f"inputs must be LVInputs, got {type(x).__name__}")
-        B = state.window.shape[0]
+        B, C = state.window.shape[0], len(self.cues)
         for name, v in x._asdict().items():
-            if not isinstance(v, torch.Tensor) or tuple(v.shape) != (B,):
-                raise LearningVectorError(f"inputs.{name} must be a ({B},) tensor, got {tuple(getattr(v, 'shape', ()))}")
-            if name == "homing":
+            shape = (B, C) if name in ("familiarity", "direction_rad", "cue_on") else (B,)
+            if not isinstance(v, torch.Tensor) or tuple(v.shape) != shape:
+                raise LearningVectorError(f"inputs.{name} must be a {shape} tensor, got {tuple(getattr(v, 'shape', ()))}")
+            if name in ("homing", "cue_on", "offset_on"):
                 if v.dtype != torch.bool:
-                    raise LearningVectorError(f"inputs.homing must be bool, got {v.dtype}")
+                    raise LearningVectorError(f"inputs.{name} must be bool, got {v.dtype}")
             elif not v.is_floating_point():
                 raise LearningVectorError(f"inputs.{name} must be floating point, got {v.dtype}")
         if bool((x.d_k_m <= 0).any()):
             raise LearningVectorError("inputs.d_k_m must be > 0")
 
-    def forward(self, state: LVState, inputs: LVInputs) -> LVOutput:
-        """Weights, Homing Vector, offsets and Learning Vector for one step of ``B`` agents."""
-        self._check(state, inputs)
-        x, tau = inputs, self.tau
-        w, w_norm = cue_weights(x.f_o, x.f_v, x.homing, self.weight_o_gain, self.weight_v_gain, self.weight_pi_base, tau)
-        l_o = self.scale_o * x.f_o
-        l_pi = offset_pi(x.r_pi_m, x.d_k_m, self.scale_pi, self.pi_slope, tau)
-        l_v = offset_visual(x.r_mbon, state.window, self.scale_v, self.window_k, tau)
-        L = combined_offset(w_norm, torch.stack([l_o, l_pi, l_v], dim=-1), x.homing, self.cap, tau)
-        shift = self.rotation_sign * L
-        angles = torch.stack([x.theta_o_rad, x.theta_pi_rad, x.theta_v_rad], dim=-1)
+    def forward(self, state: LVState, inputs: LVInputs, check: bool = True) -> LVOutput:
+        """Weights, Homing Vector, offsets and Learning Vector for one step of ``B`` agents.
 
+        ``check=False`` skips the input checks (the walk engine's hot loop, whose inputs are
+        built by :mod:`neuroant.sim.sense`).
+        """
+        if check:
+            self._check(state, inputs)
+        x, tau = inputs, self.tau
+        w, w_norm = cue_weights(x.familiarity, self.cues, self, x.homing, x.cue_on, tau)
+        offsets = torch.stack([c.offset(x, i, self, state) for i, c in enumerate(self.cues)], dim=-1)
+        L = combined_offset(w_norm, offsets, x.homing | ~x.offset_on, self.cap, tau)
+        shift = self.rotation_sign * L
+        angles = x.direction_rad
+        bump = None
         if self.ring is None:
             H = (w[..., None] * _unit(angles)).sum(dim=-2)
             theta_h = torch.atan2(H[:, 1], H[:, 0])
@@ -318,7 +362,10 @@ class LearningVector(nn.Module):
             out = self.ring(torch.cat([angles, angles]), torch.cat([w, w]), torch.cat([torch.zeros_like(shift), shift]))
             theta_h, theta_lv = out.angle_rad[:B], out.angle_rad[B:]
             H = out.length[:B, None] * _unit(theta_h)
+            bump = out.activity[:B]
+        v = self.cue_names.index("vision") if "vision" in self.cue_names else None
         return LVOutput(
             theta_h_rad=theta_h, theta_lv_rad=theta_lv, weights=w, weights_norm=w_norm, offset_rad=L,
-            offset_o_rad=l_o, offset_pi_rad=l_pi, offset_v_rad=l_v, homing_vector=H,
+            offsets_rad=offsets, offset_v_rad=offsets[:, v] if v is not None else torch.zeros_like(L),
+            homing_vector=H, bump_activity=bump,
         )  # fmt: skip

@@ -1,8 +1,9 @@
-"""A differentiable rollout of the learning walks, for fitting (the walk of :mod:`neuroant.sim.walks`).
+"""A differentiable rollout of the learning walks, for fitting: the walk engine with the
+:class:`~neuroant.sim.policies.FittingWalk` policy.
 
-:func:`rollout` runs the same walk, step for step, as :func:`~neuroant.sim.walks.run_learning_walks`
-(the same pirouettes, random steps, probes, end rules and counter-based random streams), and keeps
-the autograd graph from the fitted values to the positions ``xy_m``. Its forward pass *is* the
+:func:`rollout` runs the same walk as :func:`~neuroant.sim.walks.run_learning_walks`, on the same
+engine (the same pirouettes, random steps, probes, end rules and counter-based random streams), and
+keeps the autograd graph from the fitted values to the positions ``xy_m``. Its forward pass *is* the
 model: every hard switch stays hard in the forward pass, and a surrogate supplies its gradient
 (straight-through, ``hard + (soft - soft.detach())``). With ``noise='von_mises'`` and the
 gradient options off it reproduces ``run_learning_walks`` (tests). What carries a gradient, and how:
@@ -58,24 +59,15 @@ from typing import Callable, NamedTuple
 import torch
 
 from neuroant.brain import LateralHorn, LearningVector, MushroomBody, PathIntegrator
-from neuroant.brain import lateral_horn as lh_fn
-from neuroant.brain.learning_vector import LVInputs, probe_angles, visual_direction
 from neuroant.config import FITTABLE_LV, ModelConfig
 from neuroant.errors import NeuroantError
 from neuroant.sim import random as rng
-from neuroant.sim.records import (
-    STEP_DONE,
-    STEP_LV,
-    STEP_PIROUETTE,
-    STEP_RANDOM,
-    STEP_START,
-    WalkRecord,
-)
-from neuroant.sim.schedule import is_pirouette, planned_schedule
-from neuroant.sim.walks import Brain, _empty_records, _start
+from neuroant.sim.driver import run
+from neuroant.sim.policies import FittingWalk, WalkValues
+from neuroant.sim.records import WalkRecord
+from neuroant.sim.schedule import planned_schedule
+from neuroant.sim.walks import Brain, walk_record
 
-# random streams within one step: the same as walks.py, so the draws agree
-_S_START, _S_RANDOM, _S_VM, _S_PI = 0, 1, 2, 3
 # stream of the per-agent keys derived from (seed, global agent index)
 _S_POPULATION = 255
 
@@ -116,23 +108,6 @@ class RolloutOptions:
         if unknown:
             raise RolloutError(f"unknown rollout option {unknown[0]!r} (known: {', '.join(sorted(known))})")
         return cls(**data)
-
-
-class WalkValues(NamedTuple):
-    """The per-walk table as ``(K,)`` float64 tensors (entries may require grad), walk k at index k - 1."""
-
-    max_distance_m: torch.Tensor
-    kappa: torch.Tensor
-    sigma_m: torch.Tensor
-    p_random: torch.Tensor
-    homing_fraction: torch.Tensor
-
-    @classmethod
-    def from_config(cls, config: ModelConfig, n_walks: int | None = None) -> "WalkValues":
-        wc = config.walks
-        K = wc.n_walks if n_walks is None else n_walks
-        return cls(*(torch.tensor([wc.per_walk(name, k) for k in range(K)], dtype=torch.float64)
-                     for name in cls._fields))
 
 
 class DiffWalk(NamedTuple):
@@ -188,112 +163,6 @@ def build_population(
     return brain, keys
 
 
-# --------------------------------------------------------------------------------------------
-# Helpers
-# --------------------------------------------------------------------------------------------
-
-
-def _unit(angle: torch.Tensor) -> torch.Tensor:
-    return torch.stack([torch.cos(angle), torch.sin(angle)], dim=-1)
-
-
-def _wrap(angle: torch.Tensor) -> torch.Tensor:
-    return torch.remainder(angle + math.pi, 2 * math.pi) - math.pi
-
-
-def _wrap_smooth(angle: torch.Tensor) -> torch.Tensor:
-    return torch.atan2(torch.sin(angle), torch.cos(angle))
-
-
-def _straight_through(hard: torch.Tensor, soft: torch.Tensor) -> torch.Tensor:
-    """``hard``'s value with ``soft``'s gradient (exactly ``hard`` in the forward pass)."""
-    return hard + (soft - soft.detach())
-
-
-def _choose(
-    pick: torch.Tensor, pick_st: torch.Tensor | None, if_false: torch.Tensor, if_true: torch.Tensor
-) -> torch.Tensor:
-    """Angle ``if_true`` where ``pick`` else ``if_false``; with a straight-through ``pick_st`` the
-    gradient of the blend ``if_false + s wrap(if_true - if_false)`` at the hard ``s``."""
-    out = torch.where(pick, if_true, if_false)
-    if pick_st is not None and pick_st.requires_grad:
-        out = out + (pick_st - pick_st.detach()) * _wrap_smooth(if_true - if_false)
-    return out
-
-
-class _StepDraws:
-    """The walk's per-step uniforms, drawn a block of steps at a time.
-
-    The same numbers as ``rng.uniform(keys, rng.counter(walk, t, stream), n)`` step by step (the
-    hash evaluated with the counter as a tensor), without the per-step call overhead.
-    """
-
-    _BLOCK = 128
-
-    def __init__(self, keys: torch.Tensor, walk: int, streams: dict[str, tuple[int, int]], dtype=torch.float64):
-        self.keys, self.walk, self.streams, self.dtype = keys, walk, streams, dtype
-        self._k = rng._hash32(keys & rng._MASK32)
-        self._blocks: dict[str, tuple[int, torch.Tensor]] = {}
-
-    def _block(self, stream: int, n: int, t0: int) -> torch.Tensor:
-        steps = torch.arange(t0, t0 + self._BLOCK, dtype=torch.int64)
-        counter = ((self.walk * (1 << 20) + steps) << 8) | stream
-        c = torch.arange(n, dtype=torch.int64)[None, :] + ((counter * 0x10000) & rng._MASK32)[:, None]
-        c = rng._hash32((c ^ ((counter >> 16) * rng._GOLDEN)[:, None]) & rng._MASK32)  # (T, n)
-        k = self._k[None, :, None]
-        x = rng._hash32((k ^ c[:, None, :]) & rng._MASK32)
-        x = rng._hash32((x + (k * 0x27D4EB2F & rng._MASK32)) & rng._MASK32)
-        return (x.to(self.dtype) + 0.5) / 2.0**32  # (T, B, n)
-
-    def uniform(self, name: str, t: int) -> torch.Tensor:
-        """``(B, n)`` uniforms of stream ``name`` at step ``t``."""
-        stream, n = self.streams[name]
-        t0 = t - t % self._BLOCK
-        cached = self._blocks.get(name)
-        if cached is None or cached[0] != t0:
-            cached = (t0, self._block(stream, n, t0))
-            self._blocks[name] = cached
-        return cached[1][t - t0]
-
-    def normal(self, name: str, t: int) -> torch.Tensor:
-        """``(B, n/2)`` standard normals by Box-Muller, as ``rng.normal``."""
-        u = self.uniform(name, t)
-        h = u.shape[1] // 2
-        return torch.sqrt(-2.0 * torch.log(u[:, :h])) * torch.cos(2.0 * torch.pi * u[:, h:])
-
-
-class _Odour:
-    """The lateral horn's forward pass (F_O, theta_O) from its pure functions, for ``(B, 2)``
-    positions and ``(B,)`` sigma, with the soft-argmax gradient on the sampling argmax."""
-
-    def __init__(self, lh: LateralHorn, surrogate: bool, dtype=torch.float64) -> None:
-        self.c, self.nest = lh.config, lh.nest_xy_m
-        self.angles = lh_fn.probe_angles(self.c.n_probes, dtype)
-        self.step = self.c.probe_distance_m * torch.stack([torch.cos(self.angles), torch.sin(self.angles)], dim=-1)
-        self.surrogate = surrogate and self.c.direction == "sampling"
-
-    def _log_c(self, xy: torch.Tensor, sigma) -> torch.Tensor:
-        if self.c.field == "gaussian":
-            return lh_fn.gaussian_log_concentration(xy, sigma, self.nest)
-        return lh_fn.plume_log_concentration(xy, sigma, self.c.wind_direction_rad, self.c.wind_strength, self.nest)
-
-    def __call__(self, xy: torch.Tensor, sigma: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        if self.c.field == "none":
-            zero = torch.zeros(xy.shape[0], dtype=xy.dtype)
-            return zero, zero
-        c_here = torch.exp(self._log_c(xy, sigma))
-        if self.c.direction == "exact":
-            return c_here, lh_fn.exact_direction(xy, self.nest)
-        log_c_p = self._log_c(xy[:, None, :] + self.step, sigma[:, None])
-        if self.c.direction == "sampling":
-            theta = lh_fn.sampling_direction(log_c_p, self.angles)
-            if self.surrogate:
-                soft = lh_fn.soft_argmax_direction(torch.exp(log_c_p), c_here, self.angles, self.c.soft_temperature)
-                theta = _straight_through(theta, soft)
-            return c_here, theta
-        return c_here, lh_fn.soft_argmax_direction(torch.exp(log_c_p), c_here, self.angles, self.c.soft_temperature)
-
-
 @contextlib.contextmanager
 def lv_constants_swapped(lv, constants: dict[str, torch.Tensor] | None):
     """Temporarily replace the Learning-Vector layer's constants (buffers or parameters) by ``constants``."""
@@ -342,176 +211,16 @@ def differentiable_walk(
     ``eye`` has ``amplitudes(xy (..., 2)) -> (..., 81)``; the MB learns in place. The
     Learning-Vector constants are ``brain.lv``'s (swap them with :func:`lv_constants_swapped`).
     """
-    wc = config.walks
-    B = keys.shape[0]
-    dt = torch.float64
-    mb = brain.mb
-    mb_dt = mb.w_kc2mbon.dtype
-    lvc = config.learning_vector
     if options.vision_gradient == "surrogate" and config.mushroom_body.surrogate_temperature <= 0:
         raise RolloutError("vision_gradient='surrogate' needs mushroom_body.surrogate_temperature > 0")
-    d_k = values.max_distance_m[walk].to(dt).expand(B)
-    kappa = values.kappa[walk].to(dt)
-    sigma = values.sigma_m[walk].to(dt).expand(B)
-    p_random = values.p_random[walk].to(dt)
-    rho = values.homing_fraction[walk].to(dt)
-    if options.noise == "von_mises" and kappa.requires_grad:
+    if options.noise == "von_mises" and values.kappa[walk].requires_grad:
         raise RolloutError("kappa cannot be fitted with noise='von_mises' (the exact draws are not reparameterised)")
-    p_grad = p_random.requires_grad and options.random_temperature > 0
-    rho_grad = rho.requires_grad and options.homing_ramp
-    vision_grad = options.vision_gradient == "surrogate" and torch.is_grad_enabled()
-    planned_f = planned.to(dt)
-    fail_at = torch.ceil(wc.fail_factor * planned_f)
-    t_max = int(fail_at.max())
-    noise_sigma = rng.wrapped_normal_sigma(kappa.clamp_min(1e-6)) if options.noise == "wrapped_normal" else None
-    logit_p = torch.logit(p_random.clamp(1e-9, 1 - 1e-9)) if p_grad else None
-    odour = _Odour(brain.lh, options.odour_surrogate, dt)
-    if bool((sigma <= 0).any()):
-        raise RolloutError(f"walk {walk + 1}: odour sigma must be > 0, got {sigma[0].item()}")
-    draws = _StepDraws(keys, walk, {"random": (_S_RANDOM, 1), "vm": (_S_VM, 2), "pi": (_S_PI, 4)}, dt)
-
-    rec = _empty_records(t_max, B, dt, pose=False)  # poses are kept as lists (xs, hs) for autograd
-    xy, heading, pi_state, lv_state = _start(walk, brain, wc, keys, dt)
-    done = torch.zeros(B, dtype=torch.bool)
-    success = torch.zeros(B, dtype=torch.bool)
-    n_steps = torch.zeros(B, dtype=torch.int64)
-    n_scans = torch.zeros(B, dtype=torch.int64)
-    angles_v = probe_angles(lvc.visual_probes).to(dt)
-    probe_step = lvc.visual_probe_distance_m * _unit(angles_v)[None]  # (1, P, 2), allocentric probes
-    xs, hs = [xy], [heading]
-    rec["step_kind"][0] = STEP_START
-    rec["active"][0] = True
-    rec["pi_xy_m"][0] = pi_state.home_xy_m.detach()
-
-    for t in range(t_max):
-        active = ~done
-        n_active = int(active.sum())
-        if n_active == 0:
-            break
-        idx = active.nonzero()[:, 0]
-        remaining = planned - t
-
-        # 1. the view at the agent (walking agents only, as walks.py)
-        with torch.set_grad_enabled(vision_grad):
-            src = xy if vision_grad else xy.detach()
-            amp = eye.amplitudes(src[idx]).clamp_min(0.0).to(mb_dt)
-            r_vpn = torch.zeros(B, config.mushroom_body.n_vpn, dtype=mb_dt).index_put((idx,), amp)
-            r_mbon = mb.novelty(r_vpn).to(dt)
-        lv_state = brain.lv.observe(lv_state, r_mbon, active)
-
-        # 2. pirouettes learn (hard spikes, no gradient)
-        pirouette = active & is_pirouette(planned, interval, t)
-        if bool(pirouette.any()):
-            mb.learn(r_vpn.detach(), pirouette)
-        homing = remaining.to(dt) < rho.detach() * planned_f
-        homing_st = None
-        if rho_grad:
-            ramp = (t - planned_f * (1.0 - rho) + 0.5).clamp(0.0, 1.0)
-            homing_st = _straight_through(homing.to(dt), ramp)
-
-        # 3. random or Learning-Vector step
-        u_rand = draws.uniform("random", t)[:, 0]
-        may_random = torch.ones_like(active) if wc.random_steps_in_homing else ~homing
-        chose = u_rand < p_random.detach()
-        random_step = active & ~pirouette & may_random & chose
-        random_st = None
-        if p_grad or (homing_st is not None and not wc.random_steps_in_homing):
-            c = chose.to(dt)
-            if p_grad:
-                c = _straight_through(c, torch.sigmoid((logit_p - torch.logit(u_rand)) / options.random_temperature))
-            allowed = torch.ones_like(c) if (wc.random_steps_in_homing or homing_st is None) else 1.0 - homing_st
-            random_st = c * allowed * (active & ~pirouette).to(dt)
-        lv_needed = active & ~random_step if random_st is None or not random_st.requires_grad else active
-        if options.noise == "wrapped_normal":
-            delta = noise_sigma * draws.normal("vm", t)[:, 0]
-        else:
-            delta = rng.von_mises(keys, rng.counter(walk, t, _S_VM), float(kappa), dtype=dt)
-
-        # visual nest direction from the P_V probes
-        theta_v = torch.zeros(B, dtype=dt)
-        if bool(lv_needed.any()):
-            li = lv_needed.nonzero()[:, 0]
-            ang = angles_v[None, :] + (heading[li, None] if lvc.visual_probe_relative else 0.0)
-            with torch.set_grad_enabled(vision_grad):
-                src = xy if vision_grad else xy.detach()
-                step_p = lvc.visual_probe_distance_m * _unit(ang) if lvc.visual_probe_relative else probe_step
-                probes = src[li, None, :] + step_p
-                amp_p = eye.amplitudes(probes).clamp_min(0.0).to(mb_dt)
-                r_vpn_p = torch.zeros(B, ang.shape[1], config.mushroom_body.n_vpn, dtype=mb_dt).index_put((li,), amp_p)
-                r_mbon_p = mb.novelty(r_vpn_p).to(dt)
-                ang_all = torch.zeros(B, ang.shape[1], dtype=dt).index_put((li,), ang.expand(li.shape[0], -1).to(dt))
-                # the forward value depends on the options only, never on whether gradients are on
-                soft_forward = options.visual_mode == "soft" and options.visual_temperature > 0
-                if soft_forward or (vision_grad and options.visual_temperature > 0):
-                    soft = visual_direction(r_mbon_p, ang_all, options.visual_temperature).to(dt)
-                if soft_forward:
-                    theta_v = soft
-                else:
-                    theta_v = visual_direction(r_mbon_p.detach(), ang_all.detach()).to(dt)
-                    if vision_grad and options.visual_temperature > 0:
-                        theta_v = _straight_through(theta_v, soft)
-
-        f_o, theta_o = odour(xy, sigma)
-        theta_pi, r_pi = brain.pi.decode(pi_state, true_xy_m=xy)
-        f_v = mb.familiarity(r_mbon).to(dt)
-
-        def lv_out(homing_flags: torch.Tensor):
-            return brain.lv(lv_state, LVInputs(
-                f_o=f_o, theta_o_rad=theta_o, f_v=f_v, theta_v_rad=theta_v,
-                r_mbon=r_mbon, r_pi_m=r_pi.to(dt), theta_pi_rad=theta_pi.to(dt), d_k_m=d_k, homing=homing_flags,
-            ))  # fmt: skip
-
-        if homing_st is None:
-            out = lv_out(homing)
-            theta_lv = out.theta_lv_rad.to(dt)
-        else:
-            out_e, out_h = lv_out(torch.zeros_like(homing)), lv_out(torch.ones_like(homing))
-            theta_lv = _choose(homing, homing_st, out_e.theta_lv_rad.to(dt), out_h.theta_lv_rad.to(dt))
-            out = type(out_e)(*(torch.where(homing.reshape(-1, *([1] * (a.dim() - 1))), b, a)
-                                for a, b in zip(out_e, out_h)))  # fmt: skip
-
-        new_heading = _choose(random_step, random_st, theta_lv + delta, heading + delta)
-        heading = torch.where(active, _wrap(new_heading), heading)
-        step_xy = wc.step_m * _unit(heading) * active[:, None].to(dt)
-        xy = xy + step_xy
-        pi_noise = draws.normal("pi", t)
-        pi_state = brain.pi.step(pi_state, step_xy, noise=pi_noise, mask=active)
-
-        # 4. bookkeeping and the end rules (on the forward values: a fixed mask)
-        n_steps = n_steps + active
-        n_scans = n_scans + pirouette
-        left = planned - (t + 1)
-        r_now = xy.detach().norm(dim=1)
-        at_nest = active & (r_now < wc.nest_radius_m) & (left.to(dt) < wc.end_fraction * planned_f)
-        failed = active & ~at_nest & ((t + 1) >= fail_at)
-        success = success | at_nest
-        done = done | at_nest | failed
-
-        kind = torch.where(pirouette, STEP_PIROUETTE, torch.where(random_step, STEP_RANDOM, STEP_LV))
-        xs.append(xy)
-        hs.append(heading)
-        rec["step_kind"][t + 1] = torch.where(active, kind, STEP_DONE).to(torch.int8)
-        rec["active"][t + 1] = active
-        rec["weights"][t + 1] = out.weights_norm.detach().to(dt)
-        rec["offset_rad"][t + 1] = out.offset_rad.detach().to(dt)
-        rec["offset_v_rad"][t + 1] = out.offset_v_rad.detach().to(dt)
-        rec["r_mbon"][t + 1] = r_mbon.detach()
-        rec["pi_xy_m"][t + 1] = pi_state.home_xy_m.detach()
-        if on_step is not None:
-            on_step(n_active)
-
-    t_end = int(n_steps.max()) + 1
-    xy_m = torch.stack(xs[:t_end])
-    heading_rad = torch.stack(hs[:t_end])
-    rec = {k: v[:t_end] for k, v in rec.items()}
-    v = rec["pi_xy_m"]
-    after = torch.arange(t_end)[:, None] > n_steps[None, :]
-    rec["pi_xy_m"] = torch.where(after[..., None], v[n_steps, torch.arange(B)].unsqueeze(0), v)
-    record = WalkRecord(
-        xy_m=xy_m.detach().clone(), heading_rad=heading_rad.detach().clone(), **rec,
-        n_steps=n_steps, n_scans=n_scans, planned_steps=planned.clone(), success=success,
-    )  # fmt: skip
-    return DiffWalk(xy_m=xy_m, heading_rad=heading_rad, record=record)
+    if bool((values.sigma_m[walk] <= 0).any()):
+        raise RolloutError(f"walk {walk + 1}: odour sigma must be > 0, got {values.sigma_m[walk].item()}")
+    policy = FittingWalk(walk, config, keys, planned, interval, values, options)
+    trace = run(policy, brain, eye, on_step=on_step)
+    record = walk_record(trace, planned, brain.lv.cue_names)
+    return DiffWalk(xy_m=trace.xy_m, heading_rad=trace.heading_rad, record=record)
 
 
 # --------------------------------------------------------------------------------------------

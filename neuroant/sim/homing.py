@@ -3,7 +3,9 @@
 After each learning walk a copy of every agent's MB is released at 64 points (1..8 m x 8
 directions). Learning is off and path integration carries no useful vector, so the Homing
 Vector is ``alpha u(theta_O) + gamma u(theta_V)`` with no offset. All agents x stages x
-releases run as one batch.
+releases run as one batch on the walk engine (:func:`neuroant.sim.driver.run`), with
+:class:`HomingPolicy`: no pirouettes, no random steps, no offset (A_c = 0), and the PI cue
+switched off (its weight is 0), so the fusion is the Learning-Vector layer's own.
 
 Our choices (config :class:`neuroant.config.HomingConfig`), and why:
 
@@ -32,11 +34,24 @@ from dataclasses import dataclass
 
 import torch
 
-from neuroant.brain import LateralHorn, MushroomBody, RingAttractor
-from neuroant.brain.learning_vector import probe_angles, visual_direction
+from neuroant.brain import LateralHorn, LearningVector, MushroomBody, PathIntegrator
+from neuroant.brain.learning_vector import LVInputs
 from neuroant.config import ModelConfig
 from neuroant.sim import random as rng
-from neuroant.vision import WorldView
+from neuroant.sim.driver import run
+from neuroant.sim.records import STEP_DONE, STEP_LV, SimError
+from neuroant.sim.state import Plan, Senses, StepOutput, WalkState
+from neuroant.sim.step import wrap_angle
+from neuroant.sim.walks import Brain
+
+#: The homing test's random streams (counter walk 0): the release heading at step 0, the
+#: heading noise and the MBON noise of step t drawn at counter step t + 1.
+HOMING_STREAMS = {
+    "release": rng.Stream(0, 1),
+    "heading": rng.Stream(1, rng.VON_MISES_UNIFORMS, step_offset=1),
+}
+_NOISE_STREAM = 2
+FUSIONS = ("vector_sum", "ring_attractor")
 
 
 @dataclass
@@ -48,7 +63,8 @@ class HomingResult:
         success: ``(A, S, R)`` bool, reached the nest within the budget.
         steps: ``(A, S, R)`` steps taken (the budget where unsuccessful).
         final_dist_m: ``(A, S, R)`` distance from the nest at the end.
-        xy_m: ``(T, A, S, R, 2)`` float32 trajectories (the final point repeats after the end).
+        xy_m: ``(T, A, S, R, 2)`` float32 trajectories (the final point repeats after the end;
+            ``T`` is the longest run's steps + 1).
     """
 
     release_xy_m: torch.Tensor
@@ -71,9 +87,80 @@ def release_points(config: ModelConfig) -> tuple[torch.Tensor, torch.Tensor]:
     return xy, dd.reshape(-1)
 
 
+class HomingPolicy:
+    """Displaced agents homing on vision and innate olfaction (spec section 7).
+
+    The batch is ``n`` agents x ``R`` releases, agent-major (``R`` walkers per MB agent).
+    ``walker_keys (n R,)``; the agent heads along theta_H (vector sum), or turns onto the ring
+    attractor's bump with the steering read-out (``fusion='ring_attractor'``), plus von Mises
+    noise; with no cue at all it keeps its heading.
+    """
+
+    keep_graph = False
+    integrates_path = False
+
+    def __init__(self, config: ModelConfig, walker_keys: torch.Tensor, release_xy_m: torch.Tensor, fusion: str):
+        hc, lvc = config.homing, config.learning_vector
+        self.config, self.hc, self.fusion = config, hc, fusion
+        self.keys, self.release_xy_m = walker_keys, release_xy_m
+        self.dt = torch.float64
+        B = walker_keys.shape[0]
+        self.t_max, self.step_m = hc.max_steps, hc.step_m
+        self.sigma_m = torch.full((B,), config.lateral_horn.sigma_m, dtype=self.dt)
+        self.senses = Senses(probe_distances_m=tuple(float(d) for d in hc.probe_distances_m),
+                             probe_count=lvc.visual_probes, probe_relative=lvc.visual_probe_relative,
+                             signal=hc.visual_signal, mbon_noise_sd=hc.mbon_noise_sd)  # fmt: skip
+        n_probes = len(hc.probe_distances_m) * lvc.visual_probes
+        streams = {**HOMING_STREAMS, "mbon_noise": rng.Stream(_NOISE_STREAM, 2 * n_probes, step_offset=1)}
+        self.n_probes = n_probes
+        self.draws = rng.BlockDraws(walker_keys, 0, streams, self.dt)
+        self.d_k = torch.ones(B, dtype=self.dt)  # unused: the offset is off
+
+    def start(self, brain) -> WalkState:
+        B = self.keys.shape[0]
+        xy = self.release_xy_m.repeat(B // self.release_xy_m.shape[0], 1).to(self.dt)
+        heading = wrap_angle(2 * math.pi * self.draws.uniform("release", 0)[:, 0])
+        pi = brain.pi.init_state(B, dtype=self.dt)  # no useful home vector after displacement
+        zeros, false = torch.zeros(B, dtype=torch.int64), torch.zeros(B, dtype=torch.bool)
+        return WalkState(xy, heading, pi, brain.lv.init_state(B), false, false.clone(), zeros, zeros.clone())
+
+    def plan(self, state: WalkState, t: int) -> Plan:
+        active = ~state.done
+        none = torch.zeros_like(active)
+        kind = torch.where(active, STEP_LV, STEP_DONE).to(torch.int8)
+        return Plan(active=active, learn=none, random=none, probe=active, homing=none, kind=kind)
+
+    def mbon_noise(self, t: int) -> torch.Tensor | None:
+        if self.hc.mbon_noise_sd <= 0:
+            return None
+        return self.draws.normal("mbon_noise", t, self.n_probes)
+
+    def fuse(self, lv, lv_state, percept, plan: Plan, t: int) -> StepOutput:
+        B = plan.active.shape[0]
+        cue_on = torch.tensor([c.name != "pi" for c in lv.cues]).expand(B, -1)
+        x = LVInputs(percept.familiarity, percept.direction_rad, percept.r_mbon, percept.r_pi_m, self.d_k,
+                     plan.homing, cue_on, torch.zeros(B, dtype=torch.bool))  # fmt: skip
+        return StepOutput(lv(lv_state, x, check=False), {})
+
+    def turn(self, state: WalkState, plan: Plan, out, t: int) -> torch.Tensor:
+        has_cue = out.homing_vector.norm(dim=1) > 1e-12
+        theta = out.theta_h_rad.to(self.dt)
+        if out.bump_activity is not None:  # turn onto the bump as the CX's steering circuit would
+            theta = self.ring.steer(out.bump_activity, state.heading_rad).heading_rad
+        theta = torch.where(has_cue, theta, state.heading_rad)
+        return wrap_angle(theta + self.draws.von_mises("heading", t, self.hc.kappa))
+
+    def end(self, state: WalkState, plan: Plan, t: int) -> tuple[torch.Tensor, torch.Tensor]:
+        arrived = plan.active & (state.xy_m.norm(dim=-1) < self.hc.success_radius_m)
+        return arrived, plan.active & ~arrived & (t + 1 >= self.t_max)
+
+    def teacher(self, state: WalkState, t: int) -> WalkState:
+        return state
+
+
 def homing_test(
     stage_mbs: list[MushroomBody],
-    eye: WorldView,
+    eye,
     config: ModelConfig,
     keys: torch.Tensor,
     progress: bool = False,
@@ -88,110 +175,42 @@ def homing_test(
             CX ring, the agent turning onto its bump with the steering read-out); default
             ``config.learning_vector.fusion``.
     """
-    hc = config.homing
-    lvc = config.learning_vector
-    fusion = lvc.fusion if fusion is None else fusion
-    if fusion not in ("vector_sum", "ring_attractor"):
-        raise ValueError(f"fusion must be 'vector_sum' or 'ring_attractor', got {fusion!r}")
-    ring = RingAttractor(config.ring_attractor) if fusion == "ring_attractor" else None
+    fusion = config.learning_vector.fusion if fusion is None else fusion
+    if fusion not in FUSIONS:
+        raise SimError(f"fusion must be one of {list(FUSIONS)}, got {fusion!r}")
     S, A = len(stage_mbs), int(keys.shape[0])
     if S == 0:
-        raise ValueError("homing_test needs at least one stage")
-    mb = MushroomBody.concat(stage_mbs)  # agent index = s * A + a
-    lh = LateralHorn(config=config.lateral_horn)
+        raise SimError("homing_test needs at least one stage")
     release_xy, release_d = release_points(config)
     R = release_xy.shape[0]
-    dt = torch.float64
-    n = S * A
-    xy = release_xy[None].expand(n, R, 2).clone()
-    # every walker (stage, agent, release) its own key, derived from the agent's
-    walker_keys = rng._hash32(
-        (keys.repeat(S)[:, None] * 0x9E37 + torch.arange(S).repeat_interleave(A)[:, None] * 0x10001 + torch.arange(R)[None, :] + 0x5EED) & 0xFFFFFFFF
-    ).reshape(-1)
-    u0 = rng.uniform(walker_keys, rng.counter(0, 0, 0), 1, dt)[:, 0].view(n, R)
-    heading = 2 * math.pi * u0
-    done = torch.zeros(n, R, dtype=torch.bool)
-    success = torch.zeros(n, R, dtype=torch.bool)
-    steps = torch.full((n, R), hc.max_steps, dtype=torch.int64)
-    traj = torch.zeros(hc.max_steps + 1, n, R, 2, dtype=torch.float32)
-    traj[0] = xy.to(torch.float32)
-    angles = probe_angles(lvc.visual_probes).to(dt)
-    probe_m = torch.tensor([float(d) for d in hc.probe_distances_m], dtype=dt)
-    K = probe_m.shape[0]
-    P = angles.shape[0]
-    sigma = torch.full((n * R,), config.lateral_horn.sigma_m, dtype=dt)
-
+    n = S * A  # MB agent index = s * A + a; walker index = (s * A + a) * R + r
+    stage = torch.arange(S).repeat_interleave(A)[:, None]
+    walker_keys = rng.derive_keys(keys.repeat(S)[:, None], stage, torch.arange(R)[None, :]).reshape(-1)
+    lv_cfg = config.replace(learning_vector={"fusion": fusion})
+    brain = Brain(mb=MushroomBody.concat(stage_mbs), lh=LateralHorn(config=config.lateral_horn),
+                  pi=PathIntegrator(config=config.path_integration),
+                  lv=LearningVector(lv_cfg.learning_vector, ring_config=config.ring_attractor))  # fmt: skip
+    policy = HomingPolicy(config, walker_keys, release_xy, fusion)
+    policy.ring = brain.lv.ring
     bar = None
     if progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=hc.max_steps, unit="step", desc="homing test", leave=False)
-    n_vpn = config.mushroom_body.n_vpn
-    mb_dt = mb.w_kc2mbon.dtype
-    for t in range(hc.max_steps):
-        active = ~done
-        if not bool(active.any()):
-            break
-        ai = active.reshape(-1).nonzero()[:, 0]
-        flat_xy = xy.reshape(-1, 2)
-        ang = angles[None, :] + (heading.reshape(-1)[ai, None] if lvc.visual_probe_relative else 0.0)
-        # probes (K distances x P directions, distance-major) after the view at the agent
-        offsets = (probe_m[:, None, None, None] * _unit(ang)[None]).transpose(0, 1).reshape(-1, K * P, 2)
-        pts = torch.cat([flat_xy[ai, None, :], flat_xy[ai, None, :] + offsets], dim=1)
-        V = K * P + 1
-        r_vpn = torch.zeros(n * R, V, n_vpn, dtype=mb_dt)
-        r_vpn[ai] = eye.amplitudes(pts).clamp_min(0.0).to(mb_dt)
-        r_vpn = r_vpn.view(n, R * V, n_vpn)
-        r_mbon = mb.novelty(r_vpn).to(dt).view(n * R, V)
-        gamma = mb.familiarity(r_mbon[:, 0].reshape(n, R)).to(dt).reshape(-1) * lvc.weight_v_gain
-        ang_all = torch.zeros(n * R, P, dtype=dt)
-        ang_all[ai] = ang
-        compass = r_mbon[:, 1:]
-        if hc.mbon_noise_sd > 0:
-            compass = compass + hc.mbon_noise_sd * rng.normal(walker_keys, rng.counter(0, t + 1, 2), K * P, dtype=dt)
-        if hc.visual_signal == "normalised":
-            compass = compass / mb.active_kcs(r_vpn).to(dt).view(n * R, V)[:, 1:].clamp_min(1.0)
-        theta_v = visual_direction(compass.view(n * R, K, P).sum(1), ang_all).to(dt)
-        lh_out = lh(flat_xy, sigma)
-        alpha = lh_out.familiarity.to(dt) * lvc.weight_o_gain
-        theta_o = lh_out.direction_rad.to(dt)
-        flat_heading = heading.reshape(-1)
-        if ring is None:
-            h = alpha[:, None] * _unit(theta_o) + gamma[:, None] * _unit(theta_v)
-            has_cue = h.norm(dim=1) > 1e-12
-            theta_h = torch.where(has_cue, torch.atan2(h[:, 1], h[:, 0]), flat_heading)
-        else:
-            bump = ring(torch.stack([theta_o, theta_v], -1), torch.stack([alpha, gamma], -1))
-            has_cue = bump.length > 1e-12
-            theta_h = torch.where(has_cue, ring.steer(bump.activity, flat_heading).heading_rad, flat_heading)
-        delta = rng.von_mises(walker_keys, rng.counter(0, t + 1, 1), hc.kappa, dtype=dt)
-        new_heading = (theta_h + delta).view(n, R)
-        heading = torch.where(active, new_heading, heading)
-        xy = xy + hc.step_m * _unit(heading) * active[..., None].to(dt)
-        arrived = active & (xy.norm(dim=-1) < hc.success_radius_m)
-        success = success | arrived
-        steps = torch.where(arrived, torch.full_like(steps, t + 1), steps)
-        done = done | arrived
-        traj[t + 1] = xy.to(torch.float32)
-        if bar is not None:
-            bar.update(1)
+        bar = tqdm(total=n * R * config.homing.max_steps, unit="walker-step", desc="homing test", leave=False)
+    trace = run(policy, brain, eye, on_step=bar.update if bar is not None else None)
     if bar is not None:
         bar.close()
-    t_end = t + 2
-    traj = traj[:t_end]
+    st = trace.state
+    T = trace.records["xy_m"].shape[0]
 
-    def per_agent(x: torch.Tensor) -> torch.Tensor:  # (S*A, R, ...) -> (A, S, R, ...)
-        return x.reshape(S, A, *x.shape[1:]).transpose(0, 1)
+    def per_agent(x: torch.Tensor) -> torch.Tensor:  # (S*A*R, ...) -> (A, S, R, ...)
+        return x.reshape(S, A, R, *x.shape[1:]).transpose(0, 1)
 
     return HomingResult(
         release_xy_m=release_xy,
         release_dist_m=release_d,
-        success=per_agent(success),
-        steps=per_agent(steps),
-        final_dist_m=per_agent(xy.norm(dim=-1)),
-        xy_m=traj.reshape(t_end, S, A, R, 2).transpose(1, 2),
+        success=per_agent(st.success),
+        steps=per_agent(torch.where(st.success, st.n_steps, torch.full_like(st.n_steps, config.homing.max_steps))),
+        final_dist_m=per_agent(st.xy_m.norm(dim=-1)),
+        xy_m=trace.records["xy_m"].to(torch.float32).reshape(T, S, A, R, 2).transpose(1, 2),
     )
-
-
-def _unit(angle: torch.Tensor) -> torch.Tensor:
-    return torch.stack([torch.cos(angle), torch.sin(angle)], dim=-1)

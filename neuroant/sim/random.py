@@ -12,6 +12,8 @@ heading noise.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import torch
 
 _MASK32 = 0xFFFFFFFF
@@ -62,11 +64,16 @@ def von_mises(keys: torch.Tensor, counter_: int, kappa: float | torch.Tensor, n_
     acceptance rate exceeds 0.65 for every kappa, so all proposals fail with probability
     below 0.35**12 ~ 3e-6; then the last candidate is used (a negligible bias).
     """
-    B = keys.shape[0]
-    kappa = torch.as_tensor(kappa, dtype=dtype).expand(B)
+    return von_mises_from_uniform(uniform(keys, counter_, 3 * n_proposals, dtype), kappa)
+
+
+def von_mises_from_uniform(u: torch.Tensor, kappa: float | torch.Tensor) -> torch.Tensor:
+    """``(B,)`` von Mises(0, kappa) draws from ``u (B, 3 n)`` uniforms (:func:`von_mises`'s transform)."""
+    B, n = u.shape[0], u.shape[1] // 3
+    kappa = torch.as_tensor(kappa, dtype=u.dtype).expand(B)
     if bool((kappa < 0).any()):
         raise ValueError("von Mises kappa must be >= 0")
-    u = uniform(keys, counter_, 3 * n_proposals, dtype).view(B, n_proposals, 3)
+    u = u.reshape(B, n, 3)
     k = kappa.clamp_min(1e-8)[:, None]
     tau = 1.0 + torch.sqrt(1.0 + 4.0 * k * k)
     rho = (tau - torch.sqrt(2.0 * tau)) / (2.0 * k)
@@ -81,6 +88,75 @@ def von_mises(keys: torch.Tensor, counter_: int, kappa: float | torch.Tensor, n_
     out = theta.gather(1, first[:, None])[:, 0]
     # kappa -> 0 is the uniform circle: Best-Fisher degenerates there, so draw it directly.
     return torch.where(kappa < 1e-6, torch.pi * (2.0 * u[:, 0, 0] - 1.0), out)
+
+
+VON_MISES_UNIFORMS = 36  # uniforms one von Mises draw takes (12 proposals x 3)
+
+
+class Stream(NamedTuple):
+    """A named random stream of a walk: ``id`` in the counter, ``n`` uniforms per step, and
+    ``step_offset`` added to the step index (a stream drawn at ``t + 1`` has offset 1)."""
+
+    id: int
+    n: int
+    step_offset: int = 0
+
+
+class BlockDraws:
+    """The per-step uniforms of named streams, drawn a block of steps at a time.
+
+    ``draws.uniform(name, t)`` equals ``uniform(keys, counter(walk, t + offset, id), n)`` bit for
+    bit (the hash evaluated with the counter as a tensor), without a hash call per step and
+    stream. Index ``j`` of a draw does not depend on ``n``, so a stream of 36 uniforms serves a
+    von Mises draw and, in its first two, a Box-Muller normal.
+    """
+
+    BLOCK = 128
+
+    def __init__(self, keys: torch.Tensor, walk: int, streams: dict[str, Stream], dtype=torch.float64):
+        self.keys, self.walk, self.streams, self.dtype = keys, int(walk), dict(streams), dtype
+        self._k = _hash32(keys & _MASK32)
+        self._blocks: dict[str, tuple[int, torch.Tensor]] = {}
+
+    def _block(self, stream: Stream, t0: int) -> torch.Tensor:
+        steps = torch.arange(t0, t0 + self.BLOCK, dtype=torch.int64) + stream.step_offset
+        ctr = ((self.walk * (1 << 20) + steps) << 8) | stream.id
+        c = torch.arange(stream.n, dtype=torch.int64)[None, :] + ((ctr * 0x10000) & _MASK32)[:, None]
+        c = _hash32((c ^ ((ctr >> 16) * _GOLDEN)[:, None]) & _MASK32)  # (T, n)
+        k = self._k[None, :, None]
+        x = _hash32((k ^ c[:, None, :]) & _MASK32)
+        x = _hash32((x + (k * 0x27D4EB2F & _MASK32)) & _MASK32)
+        return (x.to(self.dtype) + 0.5) / 2.0**32  # (T, B, n)
+
+    def uniform(self, name: str, t: int) -> torch.Tensor:
+        """``(B, n)`` uniforms of stream ``name`` at step ``t``."""
+        t0 = t - t % self.BLOCK
+        cached = self._blocks.get(name)
+        if cached is None or cached[0] != t0:
+            cached = (t0, self._block(self.streams[name], t0))
+            self._blocks[name] = cached
+        return cached[1][t - t0]
+
+    def normal(self, name: str, t: int, n: int | None = None) -> torch.Tensor:
+        """``(B, n)`` standard normals by Box-Muller (as :func:`normal`); ``n`` defaults to half the stream."""
+        u = self.uniform(name, t)
+        h = u.shape[1] // 2 if n is None else n
+        return torch.sqrt(-2.0 * torch.log(u[:, :h])) * torch.cos(2.0 * torch.pi * u[:, h : 2 * h])
+
+    def von_mises(self, name: str, t: int, kappa: float | torch.Tensor) -> torch.Tensor:
+        """``(B,)`` exact von Mises(0, kappa) draws (as :func:`von_mises`; the stream needs 36 uniforms)."""
+        return von_mises_from_uniform(self.uniform(name, t)[:, :VON_MISES_UNIFORMS], kappa)
+
+
+def derive_keys(keys: torch.Tensor, stage: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+    """Keys of sub-streams ``(stage, index)`` of each parent key, hashed apart.
+
+    ``keys``, ``stage`` and ``index`` broadcast together (e.g. ``(n, 1)``, ``(n, 1)``, ``(1, R)``);
+    the homing test gives every (stage, agent, release) walker its own key this way. The odd
+    multipliers spread the three integers over the 32 bits before the finaliser.
+    """
+    mixed = (keys * 0x9E37 + stage * 0x10001 + index + 0x5EED) & _MASK32
+    return _hash32(mixed)
 
 
 def wrapped_normal_sigma(kappa: torch.Tensor) -> torch.Tensor:

@@ -37,16 +37,18 @@ class WalkRecord:
         heading_rad: ``(T, B)`` heading after the step, radians (allocentric, CCW from +x).
         step_kind: ``(T, B)`` int8, one of the ``STEP_*`` constants.
         active: ``(T, B)`` bool, True where the agent was still walking at that time point.
-        weights: ``(T, B, 3)`` normalised cue weights (alpha', beta', gamma') = (odour, PI, vision).
+        weights: ``(T, B, C)`` normalised cue weights, one column per cue of ``cue_names``
+            (alpha', beta', gamma' for odour, PI, vision).
         offset_rad: ``(T, B)`` the combined offset L.
         offset_v_rad: ``(T, B)`` the visual offset L_V.
-        r_mbon: ``(T, B)`` MBON output (novelty) of the view read at step ``t`` (at
-            ``xy_m[t - 1]``, before the move); ``r_mbon[0]`` is 0 (no view read yet).
+        r_mbon: ``(T, B)`` MBON output (novelty) of the view read at step ``t - 1`` (at
+            ``xy_m[t - 1]``, before the move); ``r_mbon[0]`` is NaN (no view read yet).
         pi_xy_m: ``(T, B, 2)`` the path integrator's home vector, metres.
         n_steps: ``(B,)`` int, steps actually taken.
         n_scans: ``(B,)`` int, pirouettes made.
         planned_steps: ``(B,)`` int, the walk's planned step count N_k.
         success: ``(B,)`` bool, True if the walk ended at the nest (not by the step cap).
+        cue_names: the cues of ``weights``' columns, in order (names in :mod:`neuroant.brain.cues`).
     """
 
     xy_m: torch.Tensor
@@ -62,6 +64,10 @@ class WalkRecord:
     n_scans: torch.Tensor
     planned_steps: torch.Tensor
     success: torch.Tensor
+    cue_names: tuple[str, ...] = ("odour", "pi", "vision")
+
+    def __post_init__(self) -> None:
+        self.cue_names = tuple(self.cue_names)
 
     @property
     def n_agents(self) -> int:
@@ -73,12 +79,16 @@ class WalkRecord:
         out = {}
         for f in fields(self):
             v = getattr(self, f.name)
-            out[f.name] = v[b] if v.dim() == 1 else v[:n, b]
+            if isinstance(v, torch.Tensor):
+                out[f.name] = v[b] if v.dim() == 1 else v[:n, b]
         return out
 
-    def to_dict(self) -> dict[str, torch.Tensor]:
-        return {f.name: getattr(self, f.name) for f in fields(self)}
+    def to_dict(self) -> dict:
+        """Plain data: tensors and the list of cue names."""
+        d = {f.name: getattr(self, f.name) for f in fields(self)}
+        d["cue_names"] = list(self.cue_names)
+        return d
 
     @classmethod
-    def from_dict(cls, d: dict[str, torch.Tensor]) -> "WalkRecord":
-        return cls(**{f.name: d[f.name] for f in fields(cls)})
+    def from_dict(cls, d: dict) -> "WalkRecord":
+        return cls(**{f.name: d[f.name] for f in fields(cls) if f.name in d})

@@ -1,15 +1,15 @@
 """Teacher-forced replay of recorded walks (the ring test's step-level agreement).
 
-Every recorded step of a walk is replayed: the recorded positions, headings, home vectors and
-pirouettes (the MB re-learning at the same pirouettes), and the same Learning-Vector inputs are
-given to several fusions (vector sum, ring attractor), so their Learning Vectors can be compared
-step by step. The replay's own fusion reproduces the recorded weights, offsets and novelty.
+Every recorded step of a walk is replayed on the walk engine with :class:`ReplayPolicy`: the
+recorded positions, headings, home vectors and step kinds (the MB re-learning at the same
+pirouettes) drive the agents, and the same Learning-Vector inputs are given to several fusions
+(vector sum, ring attractor), so their Learning Vectors can be compared step by step. The
+replay's own fusion reproduces the recorded weights, offsets and novelty.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
 
 import torch
 from tqdm.auto import tqdm
@@ -21,11 +21,12 @@ from neuroant.brain import (
     PathIntegrator,
     RingAttractor,
 )
-from neuroant.brain.central_complex import PIState
-from neuroant.brain.learning_vector import LVInputs, probe_angles, visual_direction
 from neuroant.config import ModelConfig
-from neuroant.sim.records import STEP_LV, STEP_PIROUETTE, WalkRecord
-from neuroant.sim.walks import LearningWalkResult
+from neuroant.sim.driver import run
+from neuroant.sim.policies import LearningWalk
+from neuroant.sim.records import STEP_LV, STEP_PIROUETTE, STEP_RANDOM, WalkRecord
+from neuroant.sim.state import Plan, StepOutput, WalkState
+from neuroant.sim.walks import Brain, LearningWalkResult
 
 
 @dataclass
@@ -35,9 +36,9 @@ class StepReplay:
     Index ``t + 1`` holds step t (index 0 is the start, NaN/False). ``theta_lv_rad`` and
     ``theta_h_rad`` map each fusion name to ``(T, B)``; ``steer_heading_rad`` is the ring's
     steering read-out (the heading it turns to from the pre-step heading); ``cue_angles_rad`` and
-    ``weights`` ``(T, B, 3)`` are (odour, PI, vision) directions and raw weights; ``lv_step``
-    marks steps taken along the Learning Vector (LV steps and pirouettes); ``r_mbon``,
-    ``weights_norm`` and ``offset_rad`` are the replay's values, for comparison with the record.
+    ``weights`` ``(T, B, C)`` are the cues' directions and raw weights; ``lv_step`` marks steps
+    taken along the Learning Vector (LV steps and pirouettes); ``r_mbon``, ``weights_norm`` and
+    ``offset_rad`` are the replay's values, for comparison with the record.
     """
 
     theta_lv_rad: dict[str, torch.Tensor]
@@ -54,6 +55,65 @@ class StepReplay:
         return dict(self.__dict__)
 
 
+class ReplayPolicy(LearningWalk):
+    """Teacher forcing: the plan and the state come from ``record``; every fusion reads the inputs.
+
+    ``fusions`` maps a name to a Learning-Vector layer (the first one drives the window and the
+    record's own values); ``ring`` gives the steering read-out of the Learning Vector's bump.
+    """
+
+    integrates_path = False
+
+    def __init__(self, walk: int, config: ModelConfig, record: WalkRecord, fusions: dict[str, LearningVector],
+                 ring: RingAttractor):
+        B = record.xy_m.shape[1]
+        super().__init__(walk, config, torch.zeros(B, dtype=torch.int64), record.planned_steps, record.planned_steps)
+        self.record, self.fusions, self.ring = record, fusions, ring
+        self.t_max = record.xy_m.shape[0] - 1
+
+    def start(self, brain) -> WalkState:
+        r, B = self.record, self.record.xy_m.shape[1]
+        pi = brain.pi.init_state(B, dtype=self.dt)._replace(home_xy_m=r.pi_xy_m[0].clone())
+        zeros, false = torch.zeros(B, dtype=torch.int64), torch.zeros(B, dtype=torch.bool)
+        return WalkState(r.xy_m[0].clone(), r.heading_rad[0].clone(), pi, brain.lv.init_state(B), false,
+                         false.clone(), zeros, zeros.clone())  # fmt: skip
+
+    def plan(self, state: WalkState, t: int) -> Plan:
+        kind = self.record.step_kind[t + 1]
+        active = self.record.active[t + 1] & (kind >= 0)
+        learn = active & (kind == STEP_PIROUETTE)
+        return Plan(active=active, learn=learn, random=active & (kind == STEP_RANDOM),
+                    probe=active & ((kind == STEP_LV) | learn), homing=self._homing_phase(t), kind=kind)  # fmt: skip
+
+    def fuse(self, lv, lv_state, percept, plan: Plan, t: int) -> StepOutput:
+        x = self.lv_inputs(lv, percept, plan.homing)
+        outs = {name: f(lv_state, x, check=False) for name, f in self.fusions.items()}
+        o = next(iter(outs.values()))  # weights and offsets do not depend on the fusion
+        a, nan = plan.active, torch.full_like(o.offset_rad, float("nan"))
+        heading = self.record.heading_rad[t]
+        # the ring's bump for the Learning Vector, then the steering comparison with the compass
+        bump = self.ring(x.direction_rad, o.weights, lv.rotation_sign.to(self.dt) * o.offset_rad)
+        extras = {f"theta_lv_rad.{n}": torch.where(a, v.theta_lv_rad, nan) for n, v in outs.items()}
+        extras.update({f"theta_h_rad.{n}": torch.where(a, v.theta_h_rad, nan) for n, v in outs.items()})
+        extras["steer_heading_rad"] = torch.where(a, self.ring.steer(bump.activity, heading).heading_rad, nan)
+        extras["cue_angles_rad"] = torch.where(a[:, None], x.direction_rad, float("nan"))
+        extras["weights_raw"] = torch.where(a[:, None], o.weights, 0.0)
+        extras["lv_step"] = plan.probe
+        return StepOutput(o, extras)
+
+    def turn(self, state: WalkState, plan: Plan, out, t: int) -> torch.Tensor:
+        return self.record.heading_rad[t + 1]
+
+    def end(self, state: WalkState, plan: Plan, t: int) -> tuple[torch.Tensor, torch.Tensor]:
+        none = torch.zeros_like(plan.active)
+        return none, none
+
+    def teacher(self, state: WalkState, t: int) -> WalkState:
+        r = self.record
+        return state._replace(xy_m=r.xy_m[t + 1], heading_rad=r.heading_rad[t + 1],
+                              pi=state.pi._replace(home_xy_m=r.pi_xy_m[t + 1]))  # fmt: skip
+
+
 def _mb_before(result: LearningWalkResult, walk: int) -> MushroomBody:
     """The population's MB at the start of ``walk``: the previous snapshot, or the naive MB (same wiring)."""
     if walk > 0:
@@ -63,121 +123,44 @@ def _mb_before(result: LearningWalkResult, walk: int) -> MushroomBody:
     return mb
 
 
-def replay_walk(
-    walk: int,
-    record: WalkRecord,
-    mb: MushroomBody,
-    eye,
-    config: ModelConfig,
-    fusions: dict[str, LearningVector],
-    ring: RingAttractor,
-    on_step: Callable[[int], None] | None = None,
-) -> StepReplay:
+def replay_walk(walk: int, record: WalkRecord, mb: MushroomBody, eye, config: ModelConfig,
+                fusions: dict[str, LearningVector], ring: RingAttractor, on_step=None) -> StepReplay:
     """Recompute the Learning-Vector inputs of every recorded step and feed them to each fusion.
 
-    ``mb`` is the MB at the walk's start (it learns in place at the recorded pirouettes). The
-    inputs follow :func:`neuroant.sim.walks.learning_walk` step for step: the view's novelty
-    enters the window, pirouettes learn after it was read, theta_V from the P_V probes (only on
-    Learning-Vector steps, as there), theta_O from the lateral horn, theta_PI from the recorded
-    home vector.
+    ``mb`` is the MB at the walk's start (it learns in place at the recorded pirouettes).
     """
-    wc, lvc = config.walks, config.learning_vector
-    T, B = record.xy_m.shape[:2]
-    dt = torch.float64
-    mb_dt = mb.w_kc2mbon.dtype
-    n_vpn = config.mushroom_body.n_vpn
-    d_k = torch.full((B,), wc.per_walk("max_distance_m", walk), dtype=dt)
-    sigma = torch.full((B,), wc.per_walk("sigma_m", walk), dtype=dt)
-    rho = wc.per_walk("homing_fraction", walk)
-    planned = record.planned_steps
-    lh = LateralHorn(config=config.lateral_horn)
-    pi = PathIntegrator(config=config.path_integration)
     first = next(iter(fusions.values()))
-    lv_state = first.init_state(B)
-    angles_v = probe_angles(lvc.visual_probes).to(dt)
-
-    nan = torch.full((T, B), float("nan"), dtype=dt)
-    out = StepReplay(
-        theta_lv_rad={k: nan.clone() for k in fusions}, theta_h_rad={k: nan.clone() for k in fusions},
-        steer_heading_rad=nan.clone(), cue_angles_rad=torch.full((T, B, 3), float("nan"), dtype=dt),
-        weights=torch.zeros(T, B, 3, dtype=dt), weights_norm=torch.zeros(T, B, 3, dtype=dt),
-        offset_rad=torch.zeros(T, B, dtype=dt), r_mbon=torch.zeros(T, B, dtype=dt),
-        lv_step=torch.zeros(T, B, dtype=torch.bool),
-    )  # fmt: skip
+    brain = Brain(mb=mb, lh=LateralHorn(config=config.lateral_horn), pi=PathIntegrator(config=config.path_integration),
+                  lv=first)  # fmt: skip
     with torch.no_grad():
-        for t in range(T - 1):
-            active = record.active[t + 1] & (record.step_kind[t + 1] >= 0)
-            n_active = int(active.sum())
-            if n_active == 0:
-                break
-            idx = active.nonzero()[:, 0]
-            xy, heading = record.xy_m[t], record.heading_rad[t]
-            kind = record.step_kind[t + 1]
+        rec = run(ReplayPolicy(walk, config, record, fusions, ring), brain, eye, on_step=on_step).records
+    T = record.xy_m.shape[0]
 
-            r_vpn = torch.zeros(B, n_vpn, dtype=mb_dt)
-            r_vpn[idx] = eye.amplitudes(xy[idx]).clamp_min(0.0).to(mb_dt)
-            r_mbon = mb.novelty(r_vpn).to(dt)
-            lv_state = first.observe(lv_state, r_mbon, active)
-            pirouette = active & (kind == STEP_PIROUETTE)
-            if bool(pirouette.any()):
-                mb.learn(r_vpn, pirouette)
-            homing = (planned - t) < rho * planned.to(dt)
-            lv_step = active & ((kind == STEP_LV) | pirouette)
+    def full(v: torch.Tensor, fill) -> torch.Tensor:  # the record's length, even if the replay ended early
+        if v.shape[0] == T:
+            return v
+        return torch.cat([v, torch.full((T - v.shape[0],) + tuple(v.shape[1:]), fill, dtype=v.dtype)])
 
-            theta_v = torch.zeros(B, dtype=dt)
-            if bool(lv_step.any()):
-                li = lv_step.nonzero()[:, 0]
-                ang = angles_v[None, :] + (heading[li, None] if lvc.visual_probe_relative else 0.0)
-                probes = xy[li, None, :] + lvc.visual_probe_distance_m * _unit(ang)
-                r_vpn_p = torch.zeros(B, ang.shape[1], n_vpn, dtype=mb_dt)
-                r_vpn_p[li] = eye.amplitudes(probes).clamp_min(0.0).to(mb_dt)
-                ang_all = torch.zeros(B, ang.shape[1], dtype=dt)
-                ang_all[li] = ang
-                theta_v = visual_direction(mb.novelty(r_vpn_p).to(dt), ang_all).to(dt)
-            lh_out = lh(xy, sigma)
-            theta_pi, r_pi = pi.decode(PIState(home_xy_m=record.pi_xy_m[t]), true_xy_m=xy)
-            inputs = LVInputs(
-                f_o=lh_out.familiarity.to(dt), theta_o_rad=lh_out.direction_rad.to(dt),
-                f_v=mb.familiarity(r_mbon).to(dt), theta_v_rad=theta_v, r_mbon=r_mbon,
-                r_pi_m=r_pi.to(dt), theta_pi_rad=theta_pi.to(dt), d_k_m=d_k, homing=homing,
-            )  # fmt: skip
-            outs = {name: lv(lv_state, inputs) for name, lv in fusions.items()}
-            for name, o in outs.items():
-                out.theta_lv_rad[name][t + 1] = torch.where(active, o.theta_lv_rad.to(dt), out.theta_lv_rad[name][t + 1])
-                out.theta_h_rad[name][t + 1] = torch.where(active, o.theta_h_rad.to(dt), out.theta_h_rad[name][t + 1])
-            o = outs[next(iter(outs))]  # weights and offsets do not depend on the fusion
-            angles = torch.stack([inputs.theta_o_rad, inputs.theta_pi_rad, inputs.theta_v_rad], dim=-1)
-            # the ring's bump for the Learning Vector, then the steering comparison with the compass
-            bump = ring(angles, o.weights.to(dt), first.rotation_sign.to(dt) * o.offset_rad.to(dt))
-            steered = ring.steer(bump.activity, heading).heading_rad
-            out.steer_heading_rad[t + 1] = torch.where(active, steered, out.steer_heading_rad[t + 1])
-            out.cue_angles_rad[t + 1] = torch.where(active[:, None], angles, out.cue_angles_rad[t + 1])
-            out.weights[t + 1] = torch.where(active[:, None], o.weights.to(dt), 0.0)
-            out.weights_norm[t + 1] = torch.where(active[:, None], o.weights_norm.to(dt), 0.0)
-            out.offset_rad[t + 1] = torch.where(active, o.offset_rad.to(dt), 0.0)
-            out.r_mbon[t + 1] = torch.where(active, r_mbon, 0.0)
-            out.lv_step[t + 1] = lv_step
-            if on_step is not None:
-                on_step(n_active)
-    return out
+    nan = float("nan")
+    return StepReplay(
+        theta_lv_rad={n: full(rec[f"theta_lv_rad.{n}"], nan) for n in fusions},
+        theta_h_rad={n: full(rec[f"theta_h_rad.{n}"], nan) for n in fusions},
+        steer_heading_rad=full(rec["steer_heading_rad"], nan), cue_angles_rad=full(rec["cue_angles_rad"], nan),
+        weights=full(rec["weights_raw"], 0.0).nan_to_num(0.0), weights_norm=full(rec["weights"], 0.0),
+        offset_rad=full(rec["offset_rad"], 0.0), r_mbon=full(rec["r_mbon"], 0.0),
+        lv_step=full(rec["lv_step"], False),
+    )  # fmt: skip
 
 
 def replay_walks(result: LearningWalkResult, eye, config: ModelConfig, fusions: dict[str, ModelConfig],
                  progress: bool = False) -> list[StepReplay]:
     """:func:`replay_walk` for every walk of ``result`` (run with ``config``), under each of ``fusions``
     (name -> a config whose Learning-Vector layer to use)."""
-    fusions = {name: LearningVector(c.learning_vector, ring_config=c.ring_attractor)
-               for name, c in fusions.items()}  # fmt: skip
+    layers = {name: LearningVector(c.learning_vector, ring_config=c.ring_attractor) for name, c in fusions.items()}
     ring = RingAttractor(config.ring_attractor)
     bar = tqdm(unit="agent-step", desc="step replay", leave=False) if progress else None
-    out = []
-    for k, rec in enumerate(result.records):
-        out.append(replay_walk(k, rec, _mb_before(result, k), eye, config, fusions, ring,
-                               on_step=bar.update if bar is not None else None))
+    out = [replay_walk(k, rec, _mb_before(result, k), eye, config, layers, ring, on_step=bar.update if bar else None)
+           for k, rec in enumerate(result.records)]  # fmt: skip
     if bar is not None:
         bar.close()
     return out
-
-
-def _unit(angle: torch.Tensor) -> torch.Tensor:
-    return torch.stack([torch.cos(angle), torch.sin(angle)], dim=-1)

@@ -1,0 +1,118 @@
+"""``run``: the one time loop of the simulation (learning walks, fitting, homing, replay).
+
+The driver owns the start, the records, the end rules' bookkeeping and the trimming; a *policy*
+(:mod:`neuroant.sim.policies`) owns what differs between uses. Records are time-first
+``(T, B, ...)``: index 0 is the start, index ``t + 1`` the state after step ``t``; agents that have
+finished are masked (``active`` False) and their pose repeats its final value; ``T`` is the
+longest agent's steps + 1.
+
+Recorded per time point (detached, float64 unless noted): ``xy_m (T, B, 2)``, ``heading_rad``,
+``step_kind`` (int8), ``active`` (bool), ``weights (T, B, C)`` normalised cue weights,
+``offset_rad``, ``offset_v_rad``, ``r_mbon`` (the novelty of the view read at step ``t``, at
+``xy_m[t]``; NaN at index 0, where no view has been read), ``pi_xy_m (T, B, 2)``, and the policy's
+extras. With ``policy.keep_graph`` the positions and headings are also kept as tensors with
+their autograd graph (fitting).
+"""
+
+from __future__ import annotations
+
+from typing import Callable, NamedTuple
+
+import torch
+
+from neuroant.sim.records import STEP_DONE, STEP_START
+from neuroant.sim.sense import sense
+from neuroant.sim.state import Plan, StepOutput, WalkState
+from neuroant.sim.step import step
+
+_POSE = ("xy_m", "heading_rad", "pi_xy_m")
+
+
+class Trace(NamedTuple):
+    """What :func:`run` returns: ``records`` (time-first, trimmed), the final ``state``, and with
+    ``keep_graph`` the positions ``xy_m (T, B, 2)`` and headings ``heading_rad (T, B)`` with their graph."""
+
+    records: dict[str, torch.Tensor]
+    state: WalkState
+    xy_m: torch.Tensor | None
+    heading_rad: torch.Tensor | None
+
+
+class _Records:
+    """Preallocated ``(t_max + 1, B, ...)`` buffers, written one time point at a time."""
+
+    def __init__(self, t_max: int, state: WalkState, n_cues: int):
+        B, dt = state.xy_m.shape[0], state.xy_m.dtype
+        T = t_max + 1
+        self.buf = {
+            "xy_m": torch.zeros(T, B, 2, dtype=dt), "heading_rad": torch.zeros(T, B, dtype=dt),
+            "step_kind": torch.full((T, B), STEP_DONE, dtype=torch.int8), "active": torch.zeros(T, B, dtype=torch.bool),
+            "weights": torch.zeros(T, B, n_cues, dtype=dt), "offset_rad": torch.zeros(T, B, dtype=dt),
+            "offset_v_rad": torch.zeros(T, B, dtype=dt), "r_mbon": torch.zeros(T, B, dtype=dt),
+            "pi_xy_m": torch.zeros(T, B, 2, dtype=dt),
+        }  # fmt: skip
+        b = self.buf
+        b["xy_m"][0], b["heading_rad"][0] = state.xy_m.detach(), state.heading_rad.detach()
+        b["pi_xy_m"][0] = state.pi.home_xy_m.detach()
+        b["step_kind"][0], b["active"][0], b["r_mbon"][0] = STEP_START, True, float("nan")
+
+    def write(self, i: int, state: WalkState, plan: Plan, percept, out: StepOutput) -> None:
+        b, a, lv = self.buf, plan.active, out.lv
+        b["xy_m"][i], b["heading_rad"][i] = state.xy_m.detach(), state.heading_rad.detach()
+        b["pi_xy_m"][i] = state.pi.home_xy_m.detach()
+        b["step_kind"][i] = torch.where(a, plan.kind, STEP_DONE).to(torch.int8)
+        b["active"][i] = a
+        b["weights"][i] = torch.where(a[:, None], lv.weights_norm.detach(), 0.0)
+        b["offset_rad"][i] = torch.where(a, lv.offset_rad.detach(), 0.0)
+        b["offset_v_rad"][i] = torch.where(a, lv.offset_v_rad.detach(), 0.0)
+        b["r_mbon"][i] = torch.where(a, percept.r_mbon.detach(), 0.0)
+        for name, v in out.extras.items():
+            if name not in b:  # floats start as NaN (no value), flags as False
+                fill = float("nan") if v.is_floating_point() else 0
+                b[name] = torch.full((b["active"].shape[0],) + tuple(v.shape), fill, dtype=v.dtype)
+            b[name][i] = v.detach()
+
+    def trimmed(self, n_steps: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Cut to the longest agent's steps + 1; poses after an agent's end repeat its final value."""
+        T = int(n_steps.max()) + 1
+        out = {k: v[:T] for k, v in self.buf.items()}
+        after = torch.arange(T)[:, None] > n_steps[None, :]
+        cols = torch.arange(n_steps.shape[0])
+        for name in _POSE:
+            v = out[name]
+            last = v[n_steps, cols].unsqueeze(0)
+            out[name] = torch.where(after.reshape(after.shape + (1,) * (v.dim() - 2)), last, v)
+        return out
+
+
+def run(policy, brain, eye, on_step: Callable[[int], None] | None = None) -> Trace:
+    """Run ``policy``'s walk of its ``B`` agents in ``eye`` until every agent has finished.
+
+    Args:
+        policy: a policy of :mod:`neuroant.sim.policies` (start, plan, senses, fuse, turn, end rules).
+        brain: the population's modules (``mb``, ``lh``, ``pi``, ``lv``); the MB learns in place.
+        eye: ``amplitudes(xy (N, 2)) -> (N, 81)``.
+        on_step: called with the number of agents that took each time step (progress bars).
+    """
+    state = policy.start(brain)
+    rec = _Records(policy.t_max, state, len(brain.lv.cues))
+    xs, hs = ([state.xy_m], [state.heading_rad]) if policy.keep_graph else (None, None)
+    for t in range(policy.t_max):
+        plan = policy.plan(state, t)
+        n_active = int(plan.active.sum())
+        if n_active == 0:
+            break
+        percept = sense(brain, eye, state, plan, policy.senses, policy.sigma_m, policy.mbon_noise(t))
+        state, out = step(brain, state, plan, percept, policy, t)
+        state = policy.teacher(state, t)
+        rec.write(t + 1, state, plan, percept, out)
+        if xs is not None:
+            xs.append(state.xy_m)
+            hs.append(state.heading_rad)
+        if on_step is not None:
+            on_step(n_active)
+    records = rec.trimmed(state.n_steps)
+    T = records["active"].shape[0]
+    if xs is None:
+        return Trace(records, state, None, None)
+    return Trace(records, state, torch.stack(xs[:T]), torch.stack(hs[:T]))

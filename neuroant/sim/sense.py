@@ -1,0 +1,109 @@
+"""``sense``: one render of every agent's view and its visual probes, read by every cue.
+
+Per step, for the agents still walking: the view at the agent is encoded and its MBON novelty
+read; pirouetting agents then learn it (so the novelty used for this step's weights was read
+before learning, spec section 5); the probes of agents taking a Learning-Vector step are read
+after learning and give theta_V, the probe direction of lowest novelty; then each cue of the
+Learning-Vector layer reports its familiarity and direction. Views and probes are rendered in
+one call of the eye.
+
+A batch may hold several walkers per mushroom-body agent (the homing test releases each agent
+from 64 points): ``B = n_agents x W``, agent-major, and the MB reads each agent's ``W x V``
+views in one batch.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from neuroant.brain.cues import CueContext
+from neuroant.brain.learning_vector import probe_angles, visual_direction
+from neuroant.sim.state import Percept, Plan, Senses, WalkState
+
+
+def unit(angle_rad: torch.Tensor) -> torch.Tensor:
+    """``(..., 2)`` unit vectors ``(cos a, sin a)``."""
+    return torch.stack([torch.cos(angle_rad), torch.sin(angle_rad)], dim=-1)
+
+
+def probe_offsets(senses: Senses, heading_rad: torch.Tensor, dtype=torch.float64) -> tuple[torch.Tensor, torch.Tensor]:
+    """Probe directions ``(n, P)`` and offsets ``(n, K P, 2)`` (distance-major) for ``heading_rad (n,)``."""
+    angles = probe_angles(senses.probe_count).to(dtype)
+    n = heading_rad.shape[0]
+    ang = (angles[None, :] + (heading_rad[:, None] if senses.probe_relative else 0.0)).expand(n, -1)
+    d = torch.tensor([float(v) for v in senses.probe_distances_m], dtype=dtype)
+    offsets = (d[:, None, None, None] * unit(ang)[None]).transpose(0, 1)  # (n, K, P, 2)
+    return ang, offsets.reshape(n, len(senses.probe_distances_m) * senses.probe_count, 2)
+
+
+def _per_agent(mb, r_vpn: torch.Tensor, fn) -> torch.Tensor:
+    """``fn`` (the MB's novelty or active-KC count) of ``r_vpn (B, [V,] n_vpn)`` for ``B = n_agents x W``
+    walkers: each agent reads its walkers' views as one batch. Returns ``(B, [V])``."""
+    W = r_vpn.shape[0] // mb.n_agents
+    if W == 1:
+        return fn(r_vpn)
+    lead = r_vpn.shape[1:-1]
+    out = fn(r_vpn.reshape(mb.n_agents, -1, r_vpn.shape[-1]))
+    return out.reshape(r_vpn.shape[0], *lead)
+
+
+def _theta_v(signal: torch.Tensor, angles: torch.Tensor, senses: Senses, grad: bool) -> torch.Tensor:
+    """theta_V from the probes' ``signal (B, P)``; its forward value depends on the options only."""
+    tau = senses.visual_temperature
+    soft_forward = senses.visual_mode == "soft" and tau > 0
+    soft = visual_direction(signal, angles, tau) if soft_forward or (grad and tau > 0) else None
+    if soft_forward:
+        return soft
+    theta = visual_direction(signal.detach(), angles.detach())
+    return theta + (soft - soft.detach()) if soft is not None else theta
+
+
+def sense(brain, eye, state: WalkState, plan: Plan, senses: Senses, sigma_m: torch.Tensor,
+          mbon_noise: torch.Tensor | None = None) -> Percept:
+    """What the agents of ``state`` sense (module docstring); the MB learns where ``plan.learn``.
+
+    Args:
+        brain: ``mb``, ``lh``, ``pi``, ``lv`` of the population.
+        eye: ``amplitudes(xy (N, 2)) -> (N, 81)`` (a :class:`~neuroant.vision.WorldView`).
+        sigma_m: ``(B,)`` odour plume width.
+        mbon_noise: ``(B, K P)`` standard normals for ``senses.mbon_noise_sd``, or None.
+    """
+    xy, heading = state.xy_m, state.heading_rad
+    B, dt = xy.shape[0], xy.dtype
+    mb = brain.mb
+    mb_dt, n_vpn = mb.w_kc2mbon.dtype, mb.config.n_vpn
+    grad = senses.vision_gradient and torch.is_grad_enabled()
+    idx, li = plan.active.nonzero()[:, 0], plan.probe.nonzero()[:, 0]
+    ang, offsets = probe_offsets(senses, heading[li], dt)
+    V = offsets.shape[1]
+    with torch.set_grad_enabled(grad):
+        src = xy if grad else xy.detach()
+        pts = torch.cat([src[idx], (src[li, None, :] + offsets).reshape(-1, 2)])
+        amp = eye.amplitudes(pts).clamp_min(0.0).to(mb_dt)
+        r_vpn = torch.zeros(B, n_vpn, dtype=mb_dt).index_put((idx,), amp[: idx.shape[0]])
+        r_mbon = _per_agent(mb, r_vpn, mb.novelty).to(dt)
+    if bool(plan.learn.any()):
+        mb.learn(r_vpn.detach(), plan.learn)
+    theta_v = torch.zeros(B, dtype=dt)
+    if li.shape[0]:
+        with torch.set_grad_enabled(grad):
+            r_vpn_p = torch.zeros(B, V, n_vpn, dtype=mb_dt).index_put((li,), amp[idx.shape[0]:].view(-1, V, n_vpn))
+            signal = _per_agent(mb, r_vpn_p, mb.novelty).to(dt)
+            if mbon_noise is not None and senses.mbon_noise_sd > 0:
+                signal = signal + senses.mbon_noise_sd * mbon_noise
+            if senses.signal == "normalised":
+                signal = signal / _per_agent(mb, r_vpn_p, mb.active_kcs).to(dt).clamp_min(1.0)
+            signal = signal.view(B, len(senses.probe_distances_m), -1).sum(1)
+            ang_all = torch.zeros(B, ang.shape[1], dtype=dt).index_put((li,), ang)
+            theta_v = _theta_v(signal, ang_all, senses, grad).to(dt)
+    theta_pi, r_pi = brain.pi.decode(state.pi, true_xy_m=xy)
+    ctx = CueContext(xy_m=xy, heading_rad=heading, sigma_m=sigma_m, brain=brain,
+                     visual=(mb.familiarity(r_mbon).to(dt), theta_v), pi=(theta_pi.to(dt), r_pi.to(dt)),
+                     odour_surrogate=senses.odour_surrogate)  # fmt: skip
+    readings = [cue.sense(ctx) for cue in brain.lv.cues]
+    return Percept(
+        r_mbon=r_mbon,
+        familiarity=torch.stack([f.to(dt).expand(B) for f, _ in readings], dim=-1),
+        direction_rad=torch.stack([a.to(dt).expand(B) for _, a in readings], dim=-1),
+        r_pi_m=r_pi.to(dt),
+    )
