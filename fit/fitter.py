@@ -103,11 +103,14 @@ def run_fit(
     """
     own_group = group is None
     group = init_from_env() if group is None else group
+    ok = False
     try:
-        return _run(settings, Path(out_dir), eye, resume, progress, group)
+        result = _run(settings, Path(out_dir), eye, resume, progress, group)
+        ok = True
+        return result
     finally:
         if own_group:
-            shutdown(group)
+            shutdown(group, barrier=ok)  # a failed rank does not wait for the others
 
 
 def _run(settings: FitSettings, out: Path, eye, resume: bool, progress: bool, group: Group) -> FitResult:
@@ -185,7 +188,7 @@ def _run(settings: FitSettings, out: Path, eye, resume: bool, progress: bool, gr
         names=names, x_start=history[0]["values"], x_best=history[best]["values"], x_final=history[-1]["values"],
         loss_start=losses[0], loss_best=losses[best], history=history, baseline=baseline, out_dir=out,
     )  # fmt: skip
-    if group.is_main:  # the other ranks are done (no barrier: the evaluation may outlast a collective's timeout)
+    if group.is_main:  # the other ranks wait in shutdown()'s barrier (its timeout allows a long evaluation)
         _write_outputs(result, settings, params, base, eye, targets, objective.statistics, progress)
     return result
 
