@@ -47,8 +47,8 @@ def _xy(xy, name: str = "xy") -> np.ndarray:
 
 
 def _wrap(angle_rad: np.ndarray) -> np.ndarray:
-    """Wrap angles to (-pi, pi]."""
-    return np.pi - np.mod(np.pi - angle_rad, 2.0 * np.pi)
+    """Wrap angles to [-pi, pi), the convention of :func:`neuroant.brain.central_complex.wrap_angle`."""
+    return np.mod(angle_rad + np.pi, 2.0 * np.pi) - np.pi
 
 
 def _record_mask(record: WalkRecord) -> np.ndarray:

@@ -103,8 +103,13 @@ def _check_mask(mask: torch.Tensor | None, batch: int) -> None:
 
 
 def wrap_angle(angle_rad: torch.Tensor) -> torch.Tensor:
-    """Angles wrapped to ``(-pi, pi]`` through ``atan2`` (smooth, so gradients pass the wrap)."""
-    return torch.atan2(torch.sin(angle_rad), torch.cos(angle_rad))
+    """Angles wrapped to ``[-pi, pi)``: neuroant's one convention for angles.
+
+    ``remainder`` leaves an angle already in range bit for bit as it is (``atan2(sin, cos)``
+    moves the last bits of every angle) and passes gradients with slope 1 (the jump at the
+    wrap is a set of measure zero).
+    """
+    return torch.remainder(angle_rad + math.pi, 2 * math.pi) - math.pi
 
 
 # ============================================================================================

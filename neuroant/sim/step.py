@@ -10,21 +10,11 @@ dropped: their state stays as it was.
 
 from __future__ import annotations
 
-import math
-
 import torch
 
+from neuroant.brain.central_complex import wrap_angle  # noqa: F401 (the one convention, re-exported)
 from neuroant.sim.sense import unit
 from neuroant.sim.state import Percept, Plan, StepOutput, WalkState
-
-
-def wrap_angle(angle_rad: torch.Tensor) -> torch.Tensor:
-    """Angles wrapped to ``[-pi, pi)``: neuroant's one convention for headings.
-
-    ``remainder`` is exact where the wrap is not needed (unlike ``atan2(sin, cos)``, which moves
-    the last bits of every angle), and passes gradients with slope 1.
-    """
-    return torch.remainder(angle_rad + math.pi, 2 * math.pi) - math.pi
 
 
 def step(brain, state: WalkState, plan: Plan, percept: Percept, policy, t: int) -> tuple[WalkState, StepOutput]:
