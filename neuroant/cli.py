@@ -50,7 +50,7 @@ def _cmd_view(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from neuroant.reproduce import reproduce
+    from neuroant.experiments.reproduce import reproduce
 
     reproduce(
         out_dir=Path(args.out),
@@ -92,11 +92,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--world", default=None, help="world file; default: the built-in world (World.mat: the paper's)")
     r.add_argument("--agents", type=int, default=None, help="agents (default 10; 3 with --quick)")
     r.add_argument("--preset", action="append", default=None,
-                   help="experiment preset (repeatable); default: all of them")
-    r.add_argument("--config", default=None, help="a TOML config to start from (e.g. a fitted config)")
+                   help="experiment preset (repeatable): a TOML in neuroant/experiments/configs/; default: all of them")
+    r.add_argument("--config", default=None, help="a TOML config to start from (e.g. a fitted config; model sections and an optional [experiment])")
     r.add_argument("--out", default="out/reproduce")
     r.add_argument("--seed", type=int, default=0)
-    r.add_argument("--quick", action="store_true", help="a small configuration: first looks and tests, well under a minute")
+    r.add_argument("--quick", action="store_true", help="apply the quick overlay (neuroant/experiments/configs/quick.toml): first looks and tests, well under a minute")
     r.add_argument("--resume", action="store_true", help="continue an interrupted run from its last finished stage")
     r.add_argument("--no-progress", action="store_true", help="no progress bars")
     r.set_defaults(func=_cmd_reproduce)
@@ -116,6 +116,8 @@ _EXTRA_COMMANDS = {
 def main(argv: list[str] | None = None) -> int:
     import torch
 
+    from neuroant.errors import NeuroantError
+
     args = build_parser().parse_args(argv)
     if args.threads < 1:
         print(f"neuroant: error: --threads must be >= 1, got {args.threads}", file=sys.stderr)
@@ -123,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(args.threads)
     try:
         return int(args.func(args) or 0)
-    except (ValueError, FileNotFoundError) as e:  # bad input: a clear message, not a traceback
+    except (NeuroantError, ValueError, FileNotFoundError) as e:  # bad input: a clear message, not a traceback
         print(f"neuroant {args.command}: error: {e}", file=sys.stderr)
         return 2
 

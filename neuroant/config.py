@@ -26,9 +26,10 @@ class ConfigError(NeuroantError, ValueError):
     """A configuration value is unknown, of the wrong type or out of range."""
 
 
-def _f(default, doc: str, *, min=None, max=None, choices=None, min_exclusive=False):
-    """A dataclass field with validation metadata."""
-    meta = {"doc": doc, "min": min, "max": max, "choices": choices, "min_exclusive": min_exclusive}
+def _f(default, doc: str, *, min=None, max=None, choices=None, min_exclusive=False, allow_empty=False):
+    """A dataclass field with validation metadata (``choices`` of a list field apply to each item)."""
+    meta = {"doc": doc, "min": min, "max": max, "choices": choices, "min_exclusive": min_exclusive,
+            "allow_empty": allow_empty}
     if isinstance(default, (list, tuple, dict)):
         return field(default_factory=lambda: type(default)(default), metadata=meta)
     return field(default=default, metadata=meta)
@@ -142,7 +143,7 @@ class LearningVectorConfig:
 
 
 # --------------------------------------------------------------------------------------------
-# Walks, homing and experiments
+# Walks and homing
 # --------------------------------------------------------------------------------------------
 
 
@@ -205,17 +206,6 @@ class HomingConfig:
 
 
 @dataclass
-class ExperimentConfig:
-    """Which experiment a preset runs on top of the baseline."""
-
-    world: str = _f("default", "'default' (procedural), 'empty', or a path to a world file")
-    world_seed: int = _f(0, "seed of the procedural default world", min=0)
-    rotate_world_deg: float = _f(0.0, "panorama rotation about the nest applied between walks (0 = none)")
-    rotate_after_walks: list = _f([1, 3], "rotation conditions: rotate after this many walks (1 = naive, 3 = experienced)")
-    homing: bool = _f(True, "run the homing test after the walks")
-
-
-@dataclass
 class ModelConfig:
     """The whole model with the spec's defaults: ``ModelConfig()`` is the paper's baseline."""
 
@@ -227,7 +217,6 @@ class ModelConfig:
     learning_vector: LearningVectorConfig = field(default_factory=LearningVectorConfig)
     walks: WalkConfig = field(default_factory=WalkConfig)
     homing: HomingConfig = field(default_factory=HomingConfig)
-    experiment: ExperimentConfig = field(default_factory=ExperimentConfig)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -236,31 +225,16 @@ class ModelConfig:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "ModelConfig":
         """Build from a nested dict; keys not given keep their defaults."""
-        return _from_dict(cls, data, "")
+        return section_from_dict(cls, data, "")
 
     @classmethod
     def from_file(cls, path: str | Path) -> "ModelConfig":
-        """Load a TOML (``.toml``) or YAML (``.yaml``/``.yml``, needs PyYAML) file."""
-        path = Path(path)
-        if not path.is_file():
-            raise ConfigError(f"config file {path} does not exist")
-        if path.suffix == ".toml":
-            with path.open("rb") as fh:
-                try:
-                    data = tomllib.load(fh)
-                except tomllib.TOMLDecodeError as e:
-                    raise ConfigError(f"{path}: not valid TOML: {e}") from e
-        elif path.suffix in (".yaml", ".yml"):
-            try:
-                import yaml
-            except ImportError as e:  # optional: TOML needs nothing beyond the standard library
-                raise ConfigError(f"{path}: reading YAML needs PyYAML (pip install pyyaml); TOML needs nothing") from e
-            data = yaml.safe_load(path.read_text()) or {}
-        else:
-            raise ConfigError(f"{path}: unknown config format {path.suffix!r} (use .toml or .yaml)")
-        if not isinstance(data, dict):
-            raise ConfigError(f"{path}: top level must be a table")
-        return cls.from_dict(data)
+        """Load a TOML (``.toml``) or YAML (``.yaml``/``.yml``, needs PyYAML) file of model sections.
+
+        A file that also says which experiment to run (an ``[experiment]`` section) is read with
+        :func:`neuroant.experiments.config.load_config_file`, which splits the two.
+        """
+        return cls.from_dict(read_table(path))
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -287,6 +261,30 @@ class ModelConfig:
 # --------------------------------------------------------------------------------------------
 # Validation and (de)serialisation
 # --------------------------------------------------------------------------------------------
+
+
+def read_table(path: str | Path) -> dict[str, Any]:
+    """The top-level table of a TOML or YAML (needs PyYAML) file; :class:`ConfigError` naming the file."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"config file {path} does not exist")
+    if path.suffix == ".toml":
+        with path.open("rb") as fh:
+            try:
+                data = tomllib.load(fh)
+            except tomllib.TOMLDecodeError as e:
+                raise ConfigError(f"{path}: not valid TOML: {e}") from e
+    elif path.suffix in (".yaml", ".yml"):
+        try:
+            import yaml
+        except ImportError as e:  # optional: TOML needs nothing beyond the standard library
+            raise ConfigError(f"{path}: reading YAML needs PyYAML (pip install pyyaml); TOML needs nothing") from e
+        data = yaml.safe_load(path.read_text()) or {}
+    else:
+        raise ConfigError(f"{path}: unknown config format {path.suffix!r} (use .toml or .yaml)")
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: top level must be a table")
+    return data
 
 
 def _check_scalar(path: str, value: Any, meta: dict) -> None:
@@ -321,8 +319,14 @@ def validate(cfg: Any, prefix: str = "") -> None:
             if f.name == "fitted":
                 _check_fitted(path, value)
                 continue
-            if not value:
+            if not value and not f.metadata.get("allow_empty"):
                 raise ConfigError(f"{path} must not be empty")
+            choices = f.metadata.get("choices")
+            if choices is not None:  # a list of names (e.g. experiment.stages)
+                for i, v in enumerate(value):
+                    if v not in choices:
+                        raise ConfigError(f"{path}[{i}] = {v!r} must be one of {list(choices)}")
+                continue
             for i, v in enumerate(value):
                 if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                     raise ConfigError(f"{path}[{i}] = {v!r} must be a finite number")
@@ -375,12 +379,16 @@ def _coerce(path: str, value: Any, default: Any) -> Any:
     return value
 
 
-def _from_dict(cls, data: dict[str, Any], prefix: str):
+def section_from_dict(cls, data: dict[str, Any], prefix: str):
+    """An instance of the config dataclass ``cls`` from ``data``, checked; errors name ``prefix`` + field."""
     if not isinstance(data, dict):
         raise ConfigError(f"{prefix.rstrip('.') or 'config'} must be a table, got {type(data).__name__}")
     hints = typing.get_type_hints(cls)
     known = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - set(known))
+    if cls is ModelConfig and "experiment" in unknown:
+        raise ConfigError("[experiment] is not part of the model's config: read the file with "
+                          "neuroant.experiments.config.load_config_file, which splits model and experiment")
     if unknown:
         raise ConfigError(f"unknown config key {prefix}{unknown[0]} (known: {', '.join(known)})")
     kwargs = {}
@@ -389,7 +397,7 @@ def _from_dict(cls, data: dict[str, Any], prefix: str):
             continue
         sub = hints[name]
         if dataclasses.is_dataclass(sub):
-            kwargs[name] = _from_dict(sub, data[name], f"{prefix}{name}.")
+            kwargs[name] = section_from_dict(sub, data[name], f"{prefix}{name}.")
         else:
             default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
             kwargs[name] = _coerce(prefix + name, data[name], default)

@@ -29,7 +29,7 @@ import torch
 
 from neuroant.config import ModelConfig
 from neuroant.errors import NeuroantError
-from neuroant.reproduce import QUICK_OVERRIDES
+from neuroant.experiments.config import load_overlay
 from neuroant.vision import WorldView
 from neuroant.world import World, load_world
 
@@ -76,14 +76,15 @@ class NotebookSession:
     def config(self, base: ModelConfig | None = None, **quick_overrides: dict[str, Any]) -> ModelConfig:
         """``base`` (default ``ModelConfig()``) for the full run; when quick, made small.
 
-        Quick: ``neuroant.reproduce.QUICK_OVERRIDES`` (2 walks), a short first walk (30 planned
+        Quick: the model sections of the quick overlay (``neuroant/experiments/configs/quick.toml``:
+        2 walks, a small homing test), a short first walk (30 planned
         steps, a scan every 8), then ``quick_overrides`` (sections as in ``ModelConfig.replace``),
         which apply in quick mode only.
         """
         cfg = ModelConfig() if base is None else base
         if not self.quick:
             return cfg
-        cfg = cfg.replace(**QUICK_OVERRIDES).replace(walks={"first_planned_steps": 30, "first_scan_interval": 8})
+        cfg = cfg.replace(**load_overlay("quick").model).replace(walks={"first_planned_steps": 30, "first_scan_interval": 8})
         return cfg.replace(**quick_overrides) if quick_overrides else cfg
 
     def eye(self, cfg: ModelConfig, grid_spacing_m: float | None = None) -> WorldView:

@@ -29,7 +29,7 @@ shifted by the offset L to give the Learning Vector. The report has four parts:
    (power 0.8 at two-sided alpha 0.05; paired design: each ant its own control; two-sample
    design: treated ants compared between groups), from the noncentral t distribution.
 
-The run is resumable stage by stage (``--resume``, :class:`neuroant.reproduce.StageStore`) and
+The run is resumable stage by stage (``--resume``, :class:`neuroant.experiments.runner.StageStore`) and
 writes ``figures/*.png``, ``ringtest.json``, ``equivalence.csv`` and ``report.md`` atomically.
 """
 
@@ -65,8 +65,8 @@ from neuroant.brain import MushroomBody, RingAttractor
 from neuroant.brain.central_complex import wrap_angle
 from neuroant.config import ModelConfig, RingAttractorConfig
 from neuroant.errors import NeuroantError
-from neuroant.presets import load_preset
-from neuroant.reproduce import QUICK_OVERRIDES, StageStore
+from neuroant.experiments.config import ExperimentConfig, load_config_file, load_overlay, load_preset
+from neuroant.experiments.runner import StageStore
 from neuroant.sim.homing import HomingResult, homing_test
 from neuroant.sim.records import WalkRecord
 from neuroant.sim.replay import StepReplay, replay_walk, replay_walks  # noqa: F401 (re-exported)
@@ -80,9 +80,10 @@ from neuroant.sim.walks import (  # noqa: F401
 FUSIONS = {"vector": "vector_sum", "ring": "ring_attractor"}
 #: ``--quick``: reproduce's quick configuration (two walks) with a shorter first walk and a homing
 #: test whose releases (1-2 m) its 40-step budget can reach; for tests and first looks.
+_QUICK = load_overlay("quick").model
 QUICK_OVERRIDES_RINGTEST: dict[str, dict[str, Any]] = {
-    "walks": {**QUICK_OVERRIDES["walks"], "first_planned_steps": 40, "first_scan_interval": 10},
-    "homing": {**QUICK_OVERRIDES["homing"], "distances_m": [1, 2], "directions_deg": [0, 90, 180, 270]},
+    "walks": {**_QUICK["walks"], "first_planned_steps": 40, "first_scan_interval": 10},
+    "homing": {**_QUICK["homing"], "distances_m": [1, 2], "directions_deg": [0, 90, 180, 270]},
 }
 QUICK_AGENTS = 3
 DEFAULT_ROTATIONS_DEG = (90.0, 135.0)
@@ -425,12 +426,13 @@ class _Setup:
     margin: float
     progress: bool
     eye_factory: Callable[[Any, float], Any]
+    experiment: ExperimentConfig  # world, rotations, homing: no longer part of ModelConfig
 
 
-def _load_world(spec: str | None, config: ModelConfig):
+def _load_world(spec: str | None, experiment: ExperimentConfig):
     from neuroant.world import load_world, resolve_world_name
 
-    return load_world(resolve_world_name(spec, config.experiment.world), config.experiment.world_seed)
+    return load_world(resolve_world_name(spec, experiment.world), experiment.world_seed)
 
 
 def _default_eye_factory(world, spacing_m: float, config: ModelConfig):
@@ -441,7 +443,7 @@ def _default_eye_factory(world, spacing_m: float, config: ModelConfig):
 
 def _rotation_conditions(setup: _Setup) -> list[tuple[float, int]]:
     K = setup.base.walks.n_walks
-    after = [int(a) for a in setup.base.experiment.rotate_after_walks if 1 <= int(a) < K]
+    after = [int(a) for a in setup.experiment.rotate_after_walks if 1 <= int(a) < K]
     return [(float(r), a) for r in setup.rotations_deg for a in after]
 
 
@@ -452,7 +454,7 @@ def _stages(setup: _Setup, store: StageStore) -> list[tuple[str, Callable[[], An
         key = f"{spacing}"
         if key not in world_cache:
             if "world" not in world_cache:
-                world_cache["world"] = _load_world(setup.world_spec, setup.base)
+                world_cache["world"] = _load_world(setup.world_spec, setup.experiment)
             world_cache[key] = setup.eye_factory(world_cache["world"], spacing, setup.base)
         return world_cache[key]
 
@@ -465,7 +467,7 @@ def _stages(setup: _Setup, store: StageStore) -> list[tuple[str, Callable[[], An
     for f, cfg in cfgs.items():
         stages.append((f"replay-{f}", lambda f=f, cfg=cfg: [r.to_dict() for r in replay_walks(
             LearningWalkResult.from_payload(store.load(f"walks-{f}")), walk_eye(), cfg, cfgs, progress=setup.progress)]))
-    if setup.base.experiment.homing:
+    if "homing" in setup.experiment.stages:
         for f, cfg in cfgs.items():
             def homing(f=f, cfg=cfg):
                 res = LearningWalkResult.from_payload(store.load(f"walks-{f}"))
@@ -935,20 +937,20 @@ def run_ringtest(
         raise RingTestError(f"--world {world}: no such file")
     rotations = tuple(float(r) for r in (rotations_deg if rotations_deg else
                                          (QUICK_ROTATIONS_DEG if quick else DEFAULT_ROTATIONS_DEG)))  # fmt: skip
-    base = ModelConfig.from_file(config_path) if config_path else ModelConfig()
+    base, experiment = load_config_file(config_path)
     if quick:
         base = base.replace(**QUICK_OVERRIDES_RINGTEST)
     base = base.replace(learning_vector={"fusion": "vector_sum"})
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     fingerprint = hashlib.sha256(json.dumps(
-        {"config": base.to_dict(), "world": world, "world_digest": None if world in (None, "default", "empty") else file_digest(world), "agents": n_agents,
+        {"config": base.to_dict(), "experiment": experiment.to_dict(), "world": world, "world_digest": None if world in (None, "default", "empty") else file_digest(world), "agents": n_agents,
          "seed": seed, "rotations": rotations,
          "eye": None if eye_factory is None else getattr(eye_factory, "__qualname__", "custom"),
          "version": __version__}, sort_keys=True).encode()).hexdigest()[:16]  # fmt: skip
     store = StageStore(out_dir, fingerprint, resume)
     setup = _Setup(out_dir, n_agents, seed, quick, world, base, rotations, margin, progress,
-                   eye_factory or _default_eye_factory)
+                   eye_factory or _default_eye_factory, experiment)
     stages = _stages(setup, store)
     t0 = time.perf_counter()
     bar = _bar(progress, "ringtest", "stage", len(stages) + 2)

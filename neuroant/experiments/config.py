@@ -1,0 +1,169 @@
+"""What an experiment runs, apart from the model: :class:`ExperimentConfig`, presets and overlays.
+
+An experiment TOML (``neuroant/experiments/configs/<preset>.toml``) holds model sections
+(overrides of :class:`~neuroant.config.ModelConfig`, e.g. ``[mushroom_body] eta = 0.005``) and an
+``[experiment]`` section (:class:`ExperimentConfig`: the world, the stages to run, what to compare
+with). An *overlay* (``quick.toml``) holds the same sections plus ``[run] agents``, applied on top
+of the base config before the preset: ``--quick`` is that overlay, not code.
+
+Layering of one preset's configs: ``--config FILE`` (or the defaults) -> overlay (``--quick``) ->
+the preset's TOML.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from neuroant.config import ConfigError, ModelConfig, _f, read_table, section_from_dict
+
+#: Stage kinds an experiment can declare, in the order ``reproduce`` runs them.
+STAGE_KINDS = ("walks", "homing", "heatmaps", "rotation")
+#: Comparisons an experiment can declare with its ``control`` preset.
+COMPARISONS = ("vision", "downwind_lean")
+
+#: Preset name -> its TOML in ``configs/``. Adding a preset = one TOML and one line here.
+PRESETS = {
+    "baseline": "baseline.toml",
+    "reduced-vision": "reduced_vision.toml",
+    "empty-world": "empty_world.toml",
+    "asymmetric-odour": "asymmetric_odour.toml",
+    "panorama-rotation": "panorama_rotation.toml",
+}
+
+
+@dataclass
+class ExperimentConfig:
+    """Which experiment a preset runs on top of the model (not a model parameter)."""
+
+    world: str = _f("default", "'default' (procedural), 'empty', or a path to a world file")
+    world_seed: int = _f(0, "seed of the procedural default world", min=0)
+    stages: list = _f(["walks", "homing"], f"stages to run, of {list(STAGE_KINDS)}; 'rotation' runs the walks "
+                      "with the panorama rotated (and their unrotated control)", choices=STAGE_KINDS)
+    rotate_world_deg: float = _f(0.0, "panorama rotation about the nest applied between walks (0 = none)")
+    rotate_after_walks: list = _f([1, 3], "rotation conditions: rotate after this many walks (1 = naive, 3 = experienced)")
+    control: str = _f("", "another preset of the same run this one is compared with ('' = none)")
+    comparisons: list = _f([], f"comparisons with the control preset, of {list(COMPARISONS)}",
+                           choices=COMPARISONS, allow_empty=True)
+    heatmap_cells: int = _f(30, "MBON heat maps: cells from the nest to the edge of the map", min=1)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], prefix: str = "experiment.") -> "ExperimentConfig":
+        data = dict(data)
+        if "homing" in data:  # configs written before ``stages`` existed say ``homing = true/false``
+            homing = data.pop("homing")
+            if not isinstance(homing, bool):
+                raise ConfigError(f"{prefix}homing = {homing!r} must be true or false")
+            stages = [s for s in data.get("stages", cls().stages) if s != "homing"]
+            data["stages"] = stages[:1] + ["homing"] + stages[1:] if homing else stages
+        return section_from_dict(cls, data, prefix)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def replace(self, **updates: Any) -> "ExperimentConfig":
+        return ExperimentConfig.from_dict({**self.to_dict(), **updates})
+
+
+def split_sections(data: dict[str, Any], where: str) -> tuple[dict, dict]:
+    """``data``'s model sections and its ``[experiment]`` table (both possibly empty)."""
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where}: top level must be a table")
+    model = {k: v for k, v in data.items() if k != "experiment"}
+    exp = data.get("experiment", {})
+    if not isinstance(exp, dict):
+        raise ConfigError(f"{where}: [experiment] must be a table")
+    return model, exp
+
+
+def load_config_file(path: str | Path | None) -> tuple[ModelConfig, ExperimentConfig]:
+    """A config file (``--config``; TOML or YAML) as the model and the experiment settings it names.
+
+    ``None`` gives the defaults. Files written before the split (with ``experiment`` inside the
+    model config) load unchanged.
+    """
+    if path is None:
+        return ModelConfig(), ExperimentConfig()
+    model, exp = split_sections(read_table(path), str(path))
+    try:
+        return ModelConfig.from_dict(model), ExperimentConfig.from_dict(exp)
+    except ConfigError as e:
+        raise ConfigError(f"{path}: {e}") from e
+
+
+# --------------------------------------------------------------------------------------------
+# Presets
+# --------------------------------------------------------------------------------------------
+
+
+def _read_packaged(name: str) -> dict[str, Any]:
+    text = resources.files("neuroant.experiments").joinpath("configs", name).read_text()
+    return tomllib.loads(text)
+
+
+def preset_table(name: str) -> dict[str, Any]:
+    """A preset's TOML as a nested dict (model sections and ``experiment``)."""
+    if name not in PRESETS:
+        raise ConfigError(f"unknown preset {name!r}; choose from {', '.join(PRESETS)}")
+    return _read_packaged(PRESETS[name])
+
+
+def preset_overrides(name: str) -> dict[str, Any]:
+    """The preset's model overrides (sections of :meth:`ModelConfig.replace`)."""
+    return split_sections(preset_table(name), PRESETS.get(name, name))[0]
+
+
+def load_preset(name: str, base: ModelConfig | None = None) -> ModelConfig:
+    """``base`` (default: the baseline) with the preset's model overrides applied."""
+    base = base if base is not None else ModelConfig()
+    return base.replace(**preset_overrides(name))
+
+
+def load_experiment(name: str, model: ModelConfig | None = None,
+                    experiment: ExperimentConfig | None = None) -> tuple[ModelConfig, ExperimentConfig]:
+    """Preset ``name`` on top of ``model`` and ``experiment`` (defaults: the baseline's)."""
+    model_o, exp_o = split_sections(preset_table(name), PRESETS[name])
+    model = (model if model is not None else ModelConfig()).replace(**model_o)
+    experiment = experiment if experiment is not None else ExperimentConfig()
+    return model, ExperimentConfig.from_dict({**experiment.to_dict(), **exp_o}, prefix=f"{PRESETS[name]}: experiment.")
+
+
+# --------------------------------------------------------------------------------------------
+# Overlays (--quick)
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Overlay:
+    """A TOML applied on top of a base config: model sections, ``experiment``, and ``[run] agents``."""
+
+    name: str
+    model: dict[str, dict[str, Any]]
+    experiment: dict[str, Any]
+    agents: int | None
+
+    def apply(self, model: ModelConfig, experiment: ExperimentConfig) -> tuple[ModelConfig, ExperimentConfig]:
+        return model.replace(**self.model), experiment.replace(**self.experiment)
+
+
+def load_overlay(name: str = "quick") -> Overlay:
+    """The packaged overlay ``configs/<name>.toml`` (e.g. ``quick``), checked against the configs."""
+    data = _read_packaged(f"{name}.toml")
+    run = data.pop("run", {})
+    model, exp = split_sections(data, f"{name}.toml")
+    unknown = sorted(set(run) - {"agents"})
+    if unknown:
+        raise ConfigError(f"{name}.toml: unknown key run.{unknown[0]} (known: agents)")
+    agents = run.get("agents")
+    if agents is not None and (isinstance(agents, bool) or not isinstance(agents, int) or agents < 1):
+        raise ConfigError(f"{name}.toml: run.agents = {agents!r} must be an integer >= 1")
+    overlay = Overlay(name, model, exp, agents)
+    try:  # fail here, naming the overlay, not later in a stage
+        overlay.apply(ModelConfig(), ExperimentConfig())
+    except ConfigError as e:
+        raise ConfigError(f"{name}.toml: {e}") from e
+    return overlay

@@ -1,0 +1,297 @@
+"""``neuroant reproduce``: the paper's experiments (spec section 8) as figures, tables and a report.
+
+Each preset's TOML (``configs/<preset>.toml``) declares what it runs in ``[experiment] stages``:
+
+- ``walks``: the learning walks (stage ``walks-<preset>``);
+- ``homing``: the homing test after each walk (``homing-<preset>``, needs ``walks``);
+- ``heatmaps``: MBON heat maps after each walk (``heatmaps-<preset>``, needs ``walks``);
+- ``rotation``: the walks with the panorama rotated by ``rotate_world_deg`` after each of
+  ``rotate_after_walks``, plus the unrotated control (stored as ``walks-<preset>``).
+
+``control`` and ``comparisons`` name another preset of the run and what to compare with it. The
+stages run on :class:`~neuroant.experiments.runner.Runner` (resumable, hashed, fingerprinted);
+analysis is in :mod:`.reproduce_analysis`, figures and the report in :mod:`.reproduce_report`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import torch
+
+from neuroant import __version__
+from neuroant.analysis import measures as ms
+from neuroant.brain import MushroomBody
+from neuroant.config import ModelConfig
+from neuroant.errors import NeuroantError
+from neuroant.experiments.config import PRESETS, ExperimentConfig, load_config_file, load_experiment, load_overlay
+from neuroant.experiments.runner import Runner, world_identity
+from neuroant.sim.homing import homing_test
+from neuroant.sim.records import WalkRecord
+from neuroant.sim.walks import run_learning_walks
+
+WALK_LABELS = ("LW1", "LW2", "LW3", "LW4", "LW5", "LW6", "LW7", "LW8")
+DEFAULT_AGENTS = 10
+
+
+class ReproduceError(NeuroantError, ValueError):
+    """Bad arguments to ``reproduce`` (the message names the argument)."""
+
+
+@dataclass(frozen=True)
+class Preset:
+    """One experiment of the run: its resolved model and experiment configs."""
+
+    name: str
+    model: ModelConfig
+    experiment: ExperimentConfig
+
+
+@dataclass
+class Setup:
+    """The validated inputs of one run, and its runner."""
+
+    out_dir: Path
+    n_agents: int
+    seed: int
+    quick: bool
+    world_spec: str | None
+    presets: dict[str, Preset]
+    runner: Runner
+
+    @property
+    def configs(self) -> dict[str, ModelConfig]:
+        return {n: p.model for n, p in self.presets.items()}
+
+    @property
+    def progress(self) -> bool:
+        return self.runner.progress
+
+
+# --------------------------------------------------------------------------------------------
+# Inputs: checked once, here
+# --------------------------------------------------------------------------------------------
+
+
+def build_presets(names: list[str] | None, quick: bool, config_path: str | Path | None) -> dict[str, Preset]:
+    """Each preset on top of ``config_path`` (or the defaults), with the quick overlay if ``quick``."""
+    model, experiment = load_config_file(config_path)
+    if quick:
+        model, experiment = load_overlay("quick").apply(model, experiment)
+    names = list(names) if names else list(PRESETS)
+    for n in names:
+        if n not in PRESETS:
+            raise ReproduceError(f"unknown preset {n!r}; choose from {', '.join(PRESETS)}")
+    presets = {n: Preset(n, *load_experiment(n, model, experiment)) for n in dict.fromkeys(names)}
+    for p in presets.values():
+        if {"homing", "heatmaps"} & set(p.experiment.stages) and "walks" not in p.experiment.stages:
+            raise ReproduceError(f"preset {p.name!r}: stages {p.experiment.stages} need 'walks' for homing and heat maps")
+    return presets
+
+
+def build_configs(presets: list[str] | None, quick: bool, config_path: str | Path | None) -> dict[str, ModelConfig]:
+    """The model config of each preset (see :func:`build_presets`)."""
+    return {n: p.model for n, p in build_presets(presets, quick, config_path).items()}
+
+
+def run_settings(presets: dict[str, Preset], world_spec: str | None, n_agents: int, seed: int, quick: bool,
+                 runner_world: Callable[[str], str]) -> dict[str, Any]:
+    """Every input of the run, for the fingerprint: configs, world files (by hash), agents, seed, version."""
+    return {
+        "configs": {n: {"model": p.model.to_dict(), "experiment": p.experiment.to_dict()} for n, p in presets.items()},
+        "worlds": {n: world_identity(runner_world(p.experiment.world)) for n, p in presets.items()},
+        "world_option": world_spec, "agents": n_agents, "seed": seed, "quick": quick, "version": __version__,
+    }
+
+
+# --------------------------------------------------------------------------------------------
+# Stages
+# --------------------------------------------------------------------------------------------
+
+
+def _records(payload: dict) -> list[WalkRecord]:
+    return [WalkRecord.from_dict(d) for d in payload["records"]]
+
+
+def _mbs(payload: dict) -> list[MushroomBody]:
+    return [MushroomBody.from_snapshot(s) for s in payload["mb_snapshots"]]
+
+
+def _stage_walks(setup: Setup, p: Preset) -> dict:
+    r = setup.runner
+    eye = r.eye(r.world_for(p.experiment), p.model)
+    result, _ = run_learning_walks(p.model, eye, setup.n_agents, setup.seed, progress=setup.progress)
+    return result.to_payload()
+
+
+def _control_walks(setup: Setup, p: Preset) -> str | None:
+    """A finished walks stage of the same model in the same world: the rotation's control, reused."""
+    for q in setup.presets.values():
+        if (q.name != p.name and "walks" in q.experiment.stages and setup.runner.has(f"walks-{q.name}")
+                and q.model.to_dict() == p.model.to_dict()
+                and setup.runner.world_name(q.experiment.world) == setup.runner.world_name(p.experiment.world)
+                and q.experiment.world_seed == p.experiment.world_seed):
+            return f"walks-{q.name}"
+    return None
+
+
+def _stage_rotation(setup: Setup, p: Preset) -> dict:
+    """Rotated-panorama conditions plus their unrotated control (the same agents and seed)."""
+    r, cfg = setup.runner, p.model
+    eye = r.eye(r.world_for(p.experiment), cfg)
+    control_stage = _control_walks(setup, p)
+    if control_stage is not None:
+        control = r.load(control_stage)
+    else:
+        control = run_learning_walks(cfg, eye, setup.n_agents, setup.seed, progress=setup.progress)[0].to_payload()
+    angle = math.radians(p.experiment.rotate_world_deg)
+    conditions = {}
+    for after in p.experiment.rotate_after_walks:
+        after = int(after)
+        if after >= cfg.walks.n_walks:
+            continue  # no walk left to see the rotated world (e.g. --quick's two walks)
+        result, _ = run_learning_walks(
+            cfg, eye, setup.n_agents, setup.seed, progress=setup.progress,
+            eye_for_walk=lambda k, after=after: eye.rotated(angle) if k >= after else eye,
+        )
+        conditions[after] = result.to_payload()
+    return {"control": control, "conditions": conditions, "angle_deg": p.experiment.rotate_world_deg}
+
+
+def _stage_homing(setup: Setup, p: Preset) -> dict:
+    r, cfg = setup.runner, p.model
+    walks = r.load(f"walks-{p.name}")
+    eye = r.eye(r.world_for(p.experiment), cfg, spacing_m=cfg.homing.grid_spacing_m)
+    return homing_test(_mbs(walks), eye, cfg, walks["keys"], progress=setup.progress).to_dict()
+
+
+def _stage_heatmaps(setup: Setup, p: Preset) -> dict:
+    """Mean r_mbon over agents on a square grid around the nest after each walk.
+
+    The map reaches 15% beyond the farthest point of any walk (at least 0.3 m) with
+    ``experiment.heatmap_cells`` cells from the nest to its edge. Arrays saved as tensors (plain data).
+    """
+    r, cfg = setup.runner, p.model
+    walks = r.load(f"walks-{p.name}")
+    eye = r.eye(r.world_for(p.experiment), cfg, spacing_m=cfg.homing.grid_spacing_m)
+    reach = max(float(ms.max_distance_batch_m(rec).max()) for rec in _records(walks))
+    half = max(0.3, 1.15 * reach)
+    cell = half / p.experiment.heatmap_cells
+    maps = []
+    amp_cache: dict[tuple, torch.Tensor] = {}  # the same grid for every walk: encode it once
+
+    for mb in _mbs(walks):
+        def r_mbon_fn(pts: np.ndarray, mb=mb) -> np.ndarray:
+            key = (pts.shape[0], pts[0].tobytes(), pts[-1].tobytes())
+            if key not in amp_cache:
+                amp_cache[key] = eye.amplitudes(torch.as_tensor(pts)).clamp_min(0.0).to(mb.w_kc2mbon.dtype)
+            amp = amp_cache[key]
+            r_ = mb.novelty(amp[None].expand(mb.n_agents, -1, -1))  # (A, N)
+            return r_.mean(0).detach().numpy()
+
+        hm = ms.mbon_heatmap(r_mbon_fn, (-half, half, -half, half), cell)
+        maps.append({k: torch.from_numpy(np.asarray(v)) for k, v in hm._asdict().items()})
+    return {"heatmaps": maps}
+
+
+#: Stage kind -> function ``(setup, preset) -> plain payload``; looked up when the stage runs.
+STAGE_FUNCS: dict[str, Callable[[Setup, Preset], dict]] = {
+    "walks": _stage_walks,
+    "homing": _stage_homing,
+    "heatmaps": _stage_heatmaps,
+    "rotation": _stage_rotation,
+}
+_STAGE_FILE = {"walks": "walks", "rotation": "walks", "homing": "homing", "heatmaps": "heatmaps"}
+
+
+def stage_list(setup: Setup) -> list[tuple[str, Callable[[], Any]]]:
+    """``(stage name, fn)`` of every preset, in preset order and each preset's stages in kind order."""
+    stages = []
+    for p in setup.presets.values():
+        for kind in sorted(p.experiment.stages, key=("walks", "rotation", "homing", "heatmaps").index):
+            stages.append((f"{_STAGE_FILE[kind]}-{p.name}", lambda kind=kind, p=p: STAGE_FUNCS[kind](setup, p)))
+    return stages
+
+
+# --------------------------------------------------------------------------------------------
+# Entry point
+# --------------------------------------------------------------------------------------------
+
+
+def prepare(
+    out_dir: str | Path, world: str | None, n_agents: int | None, presets: list[str] | None, seed: int,
+    quick: bool, resume: bool, config_path: str | Path | None, progress: bool,
+) -> Setup:
+    """Check the inputs (the one place), build the configs and the runner (refusing a mismatched resume)."""
+    if n_agents is None:
+        n_agents = (load_overlay("quick").agents or DEFAULT_AGENTS) if quick else DEFAULT_AGENTS
+    if isinstance(n_agents, bool) or not isinstance(n_agents, int) or n_agents < 1:
+        raise ReproduceError(f"--agents must be an integer >= 1, got {n_agents!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int):
+        raise ReproduceError(f"--seed must be an integer, got {seed!r}")
+    if world not in (None, "default", "empty") and not Path(world).is_file():
+        raise ReproduceError(f"--world {world}: no such file")
+    built = build_presets(presets, quick, config_path)
+    from neuroant.world import resolve_world_name
+
+    for p in built.values():
+        name = resolve_world_name(world, p.experiment.world)
+        if name not in ("default", "empty") and not Path(name).is_file():
+            raise ReproduceError(f"preset {p.name!r}: experiment.world = {name!r}: no such file")
+    settings = run_settings(built, world, n_agents, seed, quick, lambda w: resolve_world_name(world, w))
+    runner = Runner(out_dir, settings, resume=resume, progress=progress, world_spec=world)
+    return Setup(Path(out_dir), n_agents, seed, quick, world, built, runner)
+
+
+def reproduce(
+    out_dir: str | Path = "out/reproduce",
+    world: str | None = None,
+    n_agents: int | None = None,
+    presets: list[str] | None = None,
+    seed: int = 0,
+    quick: bool = False,
+    resume: bool = False,
+    config_path: str | Path | None = None,
+    progress: bool = True,
+) -> dict:
+    """Run the experiments and write ``figures/``, ``metrics.json``, ``walks.csv``, ``homing.csv``, ``report.md``.
+
+    Args:
+        world: a world file, 'default' or 'empty'; None: each preset's ``experiment.world``.
+        n_agents: default 10 (``quick``: the overlay's ``run.agents``, 3).
+        presets: preset names (default: all, in :data:`PRESETS` order).
+        quick: apply the ``configs/quick.toml`` overlay.
+        resume: continue the finished stages of an interrupted run with the same inputs.
+        config_path: a TOML/YAML config to start from (model sections, optional ``[experiment]``).
+
+    Returns the metrics dict (also in ``metrics.json``).
+    """
+    from neuroant.experiments.reproduce_analysis import HOMING_COLUMNS, analyse
+    from neuroant.experiments.reproduce_report import figures, report
+
+    setup = prepare(out_dir, world, n_agents, presets, seed, quick, resume, config_path, progress)
+    runner = setup.runner
+    stages = stage_list(setup)
+    t0 = time.perf_counter()
+    bar = runner.bar(len(stages) + 3, "reproduce")
+    runner.run_stages(stages, bar)
+    analysis = analyse(setup)
+    runner.write_csv("walks.csv", analysis["walk_rows"])
+    runner.write_csv("homing.csv", analysis["homing_rows"], columns=HOMING_COLUMNS)
+    bar.update(1)
+    figs = figures(setup, analysis)
+    bar.update(1)
+    wall = time.perf_counter() - t0
+    metrics = analysis["metrics"]
+    metrics["figures"] = figs
+    metrics["wall_time_s"] = wall
+    runner.write_json("metrics.json", metrics)
+    report(setup, analysis, figs, wall)
+    bar.update(1)
+    bar.close()
+    return metrics

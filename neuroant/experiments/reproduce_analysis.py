@@ -1,0 +1,157 @@
+"""``reproduce``'s analysis: per-walk tables, medians, biological ranges, homing success, comparisons.
+
+Dispatches on what each preset declares (``experiment.stages``, ``control``, ``comparisons``),
+never on a preset's name. Output keys are those of ``metrics.json``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from neuroant.analysis import measures as ms
+from neuroant.analysis.statistics import pairwise_paired
+from neuroant.analysis.targets import load_targets
+from neuroant.experiments.reproduce import WALK_LABELS, Preset, Setup, _records
+from neuroant.sim.homing import HomingResult
+
+HOMING_COLUMNS = ("preset", "agent", "stage", "release", "release_x_m", "release_y_m", "release_dist_m", "success",
+                  "steps", "final_dist_m")
+MEDIAN_KEYS = ("n_steps", "n_scans", "max_distance_m", "area_m2", "tortuosity_rad", "r_mbon_final", "alpha_odour",
+               "beta_pi", "gamma_vision")
+VISION_KEYS = ("tortuosity_rad", "n_scans", "alpha_odour", "beta_pi", "gamma_vision")
+
+
+def _medians(rows: list[dict], keys: tuple[str, ...]) -> list[dict]:
+    walks = sorted({r["walk"] for r in rows})
+    return [{"walk": w, **{k: float(np.median(ms.column(rows, k, w))) for k in keys}} for w in walks]
+
+
+def _paired_table(samples: np.ndarray, labels: list[str]) -> list[dict]:
+    out = []
+    for p in pairwise_paired(samples, labels=labels):
+        r = p["result"]
+        out.append({"pair": f"{p['label_i']} vs {p['label_j']}", "test": r.test, "statistic": r.statistic,
+                    "p": r.p, "effect": r.effect_name, "effect_size": r.effect, "n": r.n, "note": r.note})
+    return out
+
+
+def homing_table(h: HomingResult, near_max_m: float) -> ms.HomingSuccess:
+    """Success per agent x stage in the near (up to ``near_max_m``), far and all bands."""
+    return ms.homing_success_table(h.success, h.release_dist_m, near_m=(0.0, near_max_m),
+                                   far_m=(near_max_m + 1e-9, float("inf")))
+
+
+def _walk_metrics(rows: list[dict], targets) -> dict[str, Any]:
+    """Medians per walk, the fraction inside the biological ranges, and the growth checks."""
+    pm: dict[str, Any] = {"medians": _medians(rows, MEDIAN_KEYS)}
+    inside = {}
+    for stat in ("max_distance_m", "area_m2"):
+        walks = [w for w in sorted({r["walk"] for r in rows}) if w in targets.walks(stat)]
+        frac = targets.fraction_inside(stat, {w: ms.column(rows, stat, w) for w in walks})
+        n_in = sum(frac[w] * len(ms.column(rows, stat, w)) for w in walks)
+        n_all = sum(len(ms.column(rows, stat, w)) for w in walks)
+        inside[stat] = {"by_walk": {str(w): frac[w] for w in walks}, "all": n_in / max(n_all, 1)}
+    pm["inside_biological_range"] = inside
+    med = pm["medians"]
+    pm["checks"] = {
+        "max_distance_grows": bool(all(a["max_distance_m"] < b["max_distance_m"] for a, b in zip(med, med[1:]))),
+        "area_grows": bool(all(a["area_m2"] < b["area_m2"] for a, b in zip(med, med[1:]))),
+        "mbon_falls": bool(all(a["r_mbon_final"] > b["r_mbon_final"] for a, b in zip(med, med[1:]))),
+    }
+    return pm
+
+
+def _homing(p: Preset, h: HomingResult) -> tuple[dict, list[dict]]:
+    """``metrics.presets.<p>.homing`` and the ``homing.csv`` rows (agent x stage x release)."""
+    table = homing_table(h, p.model.homing.near_max_m)
+    labels = [f"after {WALK_LABELS[s]}" for s in range(table.all.shape[1])]
+    out = {
+        "success_mean": {band: [float(v) for v in np.nanmean(getattr(table, band), 0)] for band in ("near", "far", "all")},
+        "stats": {band: _paired_table(getattr(table, band), labels) for band in ("near", "far", "all")},
+    }
+    rows = []
+    A, S, R = h.success.shape
+    for a in range(A):
+        for s in range(S):
+            for r in range(R):
+                rows.append({
+                    "preset": p.name, "agent": a, "stage": s + 1, "release": r,
+                    "release_x_m": float(h.release_xy_m[r, 0]), "release_y_m": float(h.release_xy_m[r, 1]),
+                    "release_dist_m": float(h.release_dist_m[r]), "success": bool(h.success[a, s, r]),
+                    "steps": int(h.steps[a, s, r]), "final_dist_m": float(h.final_dist_m[a, s, r]),
+                })
+    return out, rows
+
+
+def _rotation(payload: dict) -> dict:
+    """Inward index, maximum distance and area of the first rotated walk against its control."""
+    ctrl = _records(payload["control"])
+    res = {"angle_deg": payload["angle_deg"], "conditions": {}}
+    for after, cond in payload["conditions"].items():
+        recs = _records(cond)
+        k = after  # the first walk in the rotated world (0-based)
+        c_rows, r_rows = ms.walk_table(ctrl), ms.walk_table(recs)
+        res["conditions"][str(after)] = {
+            "label": "naive" if after <= 1 else "experienced",
+            "walk": k + 1,
+            "inward_index_control": float(np.mean(ms.inward_index(ctrl[k]))),
+            "inward_index_rotated": float(np.mean(ms.inward_index(recs[k]))),
+            "max_distance_control_m": float(np.median(ms.column(c_rows, "max_distance_m", k + 1))),
+            "max_distance_rotated_m": float(np.median(ms.column(r_rows, "max_distance_m", k + 1))),
+            "area_control_m2": float(np.median(ms.column(c_rows, "area_m2", k + 1))),
+            "area_rotated_m2": float(np.median(ms.column(r_rows, "area_m2", k + 1))),
+        }
+    return res
+
+
+def _lean(recs, wind_rad: float) -> dict[str, float]:
+    return {str(k + 1): float(np.mean(ms.downwind_lean_m(r, wind_rad))) for k, r in enumerate(recs)}
+
+
+def control_of(setup: Setup, p: Preset) -> Preset | None:
+    """The preset ``p`` is compared with, if it declares one that this run has with walks."""
+    q = setup.presets.get(p.experiment.control)
+    return q if q is not None and "walks" in q.experiment.stages else None
+
+
+def analyse(setup: Setup) -> dict:
+    """``{"metrics", "walk_rows", "homing_rows"}`` from the finished stages."""
+    runner, targets = setup.runner, load_targets()
+    metrics: dict[str, Any] = {"n_agents": setup.n_agents, "seed": setup.seed, "quick": setup.quick,
+                               "world": setup.world_spec or "default", "presets": {}}
+    walk_rows: list[dict] = []
+    homing_rows: list[dict] = []
+    for p in setup.presets.values():
+        if "walks" not in p.experiment.stages:
+            continue
+        recs = _records(runner.load(f"walks-{p.name}"))
+        rows = ms.walk_table(recs)
+        for r in rows:
+            r["preset"] = p.name
+        walk_rows += rows
+        pm = _walk_metrics(rows, targets)
+        control = control_of(setup, p)
+        if "downwind_lean" in p.experiment.comparisons:
+            wind = p.model.lateral_horn.wind_direction_rad
+            pm["downwind_lean_m"] = _lean(recs, wind)
+            if control is not None:
+                pm["baseline_downwind_lean_m"] = _lean(_records(runner.load(f"walks-{control.name}")), wind)
+        if runner.has(f"homing-{p.name}"):
+            pm["homing"], rows_h = _homing(p, HomingResult(**runner.load(f"homing-{p.name}")))
+            homing_rows += rows_h
+        metrics["presets"][p.name] = pm
+    for p in setup.presets.values():
+        if "rotation" in p.experiment.stages and runner.has(f"walks-{p.name}"):
+            metrics["panorama_rotation"] = _rotation(runner.load(f"walks-{p.name}"))
+    for p in setup.presets.values():
+        control = control_of(setup, p)
+        if "vision" in p.experiment.comparisons and control is not None and "walks" in p.experiment.stages:
+            a = [r for r in walk_rows if r["preset"] == control.name]
+            b = [r for r in walk_rows if r["preset"] == p.name]
+            metrics["vision_comparison"] = {
+                k: {"normal": float(np.mean(ms.column(a, k))), "reduced": float(np.mean(ms.column(b, k)))}
+                for k in VISION_KEYS
+            }
+    return {"metrics": metrics, "walk_rows": walk_rows, "homing_rows": homing_rows}

@@ -1,0 +1,342 @@
+"""The one runner every experiment uses: stages, fingerprints, worlds and eyes, progress, outputs.
+
+- :class:`StageStore`: each finished stage is plain data (nested dicts/lists/tuples of tensors,
+  numbers, strings and None) saved with ``torch.save`` to ``OUT/stages/<name>.pt`` atomically and
+  recorded in ``OUT/state.json`` with its SHA-256. Loading checks the hash and then uses
+  ``torch.load(weights_only=True)``, so a swapped, truncated or hostile file raises
+  :class:`StageError` naming it and never runs code.
+- :func:`fingerprint`: a digest of every input (configs, seed, agents, world files, version);
+  ``--resume`` with other inputs is refused with a message naming the settings that differ.
+- :class:`Runner`: owns the store, a cached world/eye factory, progress bars and atomic writers.
+
+An interrupted run resumed gives the same result as an uninterrupted one because every stage is
+a pure function of the fingerprinted inputs and of earlier stages, which are reloaded from disk.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import time
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from neuroant import __version__
+from neuroant.analysis.report import atomic_write_bytes, atomic_write_json, atomic_write_text, write_csv
+from neuroant.errors import NeuroantError
+
+__all__ = ["StageError", "ResumeError", "StageStore", "Runner", "fingerprint", "flatten", "check_plain",
+           "world_identity", "sha256_file"]
+
+
+class StageError(NeuroantError, ValueError):
+    """A stage file is missing from the record, altered, corrupt or not plain data (names the file)."""
+
+
+class ResumeError(NeuroantError, ValueError):
+    """``--resume`` on an output directory that holds a run with other inputs (names the settings)."""
+
+
+# --------------------------------------------------------------------------------------------
+# Plain data, hashes and fingerprints
+# --------------------------------------------------------------------------------------------
+
+_SCALARS = (bool, int, float, str, type(None))
+
+
+def check_plain(obj: Any, where: str) -> None:
+    """Raise :class:`StageError` unless ``obj`` is plain data (what ``weights_only`` loads).
+
+    Plain: tensors, bool/int/float/str/None, and lists, tuples and dicts (str or int keys) of them.
+    """
+    if isinstance(obj, (torch.Tensor, *_SCALARS)):
+        return
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            if not isinstance(k, str | int) or isinstance(k, bool):
+                raise StageError(f"{where}: key {k!r} is not a str or int")
+            check_plain(v, f"{where}[{k!r}]")
+        return
+    if isinstance(obj, list | tuple) and type(obj) in (list, tuple):  # not a NamedTuple
+        for i, v in enumerate(obj):
+            check_plain(v, f"{where}[{i}]")
+        return
+    raise StageError(f"{where}: {type(obj).__name__} is not plain data (tensors, numbers, strings, dicts, lists); "
+                     "convert it (e.g. dataclasses.asdict, torch.from_numpy) before saving")
+
+
+def sha256_file(path: str | Path) -> str:
+    """The full hex SHA-256 of a file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def world_identity(name: str) -> dict[str, Any]:
+    """What a world name means, for a fingerprint: the name and, for a file, its SHA-256."""
+    p = Path(name)
+    return {"name": name, "sha256": sha256_file(p) if name not in ("default", "empty") and p.is_file() else None}
+
+
+def flatten(d: Mapping, prefix: str = "") -> dict[str, Any]:
+    """``{"a": {"b": 1}}`` -> ``{"a.b": 1}``; lists stay values."""
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, Mapping) and v:
+            out.update(flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def fingerprint(settings: Mapping) -> str:
+    """16 hex digits of the SHA-256 of ``settings`` (JSON with sorted keys)."""
+    return hashlib.sha256(json.dumps(settings, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+_digest = fingerprint  # StageStore's argument of that name shadows the function
+
+
+def _differences(old: Mapping, new: Mapping, most: int = 3) -> str:
+    a, b = flatten(json.loads(json.dumps(old, default=str))), flatten(json.loads(json.dumps(new, default=str)))
+    keys = [k for k in sorted(set(a) | set(b)) if a.get(k, "<unset>") != b.get(k, "<unset>")]
+    parts = [f"{k}: {a.get(k, '<unset>')!r} then, {b.get(k, '<unset>')!r} now" for k in keys[:most]]
+    more = f" and {len(keys) - most} more" if len(keys) > most else ""
+    return "; ".join(parts) + more
+
+
+# --------------------------------------------------------------------------------------------
+# The stage store
+# --------------------------------------------------------------------------------------------
+
+
+class StageStore:
+    """Finished stages of one run under ``out_dir/stages``, recorded in ``out_dir/state.json``.
+
+    Args:
+        out_dir: the run's output directory.
+        fingerprint: the run's inputs: a mapping of settings (then a refused resume names the
+            settings that differ) or an opaque digest string.
+        resume: keep the stages a previous run with the same fingerprint finished; otherwise start
+            afresh (the record is reset).
+    """
+
+    def __init__(self, out_dir: str | Path, fingerprint: str | Mapping, resume: bool):
+        out_dir = Path(out_dir)
+        self.dir = out_dir / "stages"
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.state_path = out_dir / "state.json"
+        if isinstance(fingerprint, Mapping):
+            self.settings: dict | None = json.loads(json.dumps(fingerprint, default=str))
+            self.fingerprint = _digest(self.settings)
+        else:
+            self.settings, self.fingerprint = None, str(fingerprint)
+        self.done: dict[str, dict[str, str]] = {}
+        if resume and self.state_path.exists():
+            self.done = self._resumable(out_dir)
+        self._write_state()
+
+    def _resumable(self, out_dir: Path) -> dict[str, dict[str, str]]:
+        try:
+            state = json.loads(self.state_path.read_text())
+        except (OSError, ValueError) as e:
+            raise StageError(f"{self.state_path}: not a readable run record ({e})") from e
+        if state.get("fingerprint") != self.fingerprint:
+            old = state.get("settings")
+            why = f" ({_differences(old, self.settings)})" if isinstance(old, dict) and self.settings else ""
+            raise ResumeError(f"{out_dir} holds a run with other settings{why}; "
+                              "use another --out or run without --resume")
+        done = {}
+        for name, entry in state.get("done", {}).items():
+            if not (isinstance(entry, dict) and isinstance(entry.get("file"), str) and isinstance(entry.get("sha256"), str)):
+                raise StageError(f"{self.state_path}: the record of stage {name!r} has no file and sha256")
+            if (self.dir / entry["file"]).exists():  # a deleted file: that stage runs again
+                done[name] = entry
+        return done
+
+    def _write_state(self) -> None:
+        state = {"fingerprint": self.fingerprint, "done": self.done, "version": __version__}
+        if self.settings is not None:
+            state["settings"] = self.settings
+        atomic_write_json(self.state_path, state)
+
+    def has(self, name: str) -> bool:
+        return name in self.done
+
+    def names(self) -> list[str]:
+        """Finished stages in the order they finished."""
+        return list(self.done)
+
+    def load(self, name: str) -> Any:
+        """Stage ``name``'s payload; :class:`StageError` naming the file if it is not the one recorded."""
+        if name not in self.done:
+            raise StageError(f"stage {name!r} has not finished (finished: {', '.join(self.done) or 'none'})")
+        entry = self.done[name]
+        path = self.dir / entry["file"]
+        try:
+            data = path.read_bytes()
+        except OSError as e:
+            raise StageError(f"{path}: cannot read stage {name!r} ({e})") from e
+        digest = hashlib.sha256(data).hexdigest()
+        if digest != entry["sha256"]:
+            raise StageError(f"{path}: SHA-256 {digest[:16]}... differs from the one recorded in {self.state_path} "
+                             f"({entry['sha256'][:16]}...): the file was changed after the run; refusing to load it")
+        try:  # weights_only: the unpickler builds only tensors and plain containers, never calls code
+            payload = torch.load(io.BytesIO(data), weights_only=True)
+        except Exception as e:  # whatever a foreign file makes the unpickler raise, the answer is the same
+            raise StageError(f"{path}: not a plain-data stage file (corrupt, truncated or foreign): {e}") from e
+        check_plain(payload, str(path))
+        return payload
+
+    def save(self, name: str, payload: Any) -> None:
+        """Save ``payload`` (plain data, checked) as stage ``name`` atomically, then record it."""
+        check_plain(payload, f"stage {name!r}")
+        buf = io.BytesIO()
+        torch.save(payload, buf)
+        data = buf.getvalue()
+        fname = f"{name}.pt"
+        atomic_write_bytes(self.dir / fname, data)
+        self.done[name] = {"file": fname, "sha256": hashlib.sha256(data).hexdigest()}
+        self._write_state()
+
+    def run(self, name: str, fn: Callable[[], Any]) -> Any:
+        """Stage ``name``: loaded if finished, else computed by ``fn()`` and saved."""
+        if self.has(name):
+            return self.load(name)
+        payload = fn()
+        self.save(name, payload)
+        return payload
+
+
+# --------------------------------------------------------------------------------------------
+# Progress
+# --------------------------------------------------------------------------------------------
+
+
+class _NoBar:
+    """What ``--no-progress`` gets: a bar that does nothing."""
+
+    def update(self, n: int = 1) -> None: ...
+    def set_postfix_str(self, s: str) -> None: ...
+    def close(self) -> None: ...
+    def __enter__(self): return self
+    def __exit__(self, *exc) -> None: ...
+
+
+def progress_bar(enabled: bool, total: int | None, desc: str, unit: str = "stage"):
+    """A tqdm bar (total and ETA when ``total`` is known), or a silent one when not ``enabled``."""
+    if not enabled:
+        return _NoBar()
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc=desc, unit=unit)
+
+
+# --------------------------------------------------------------------------------------------
+# The runner
+# --------------------------------------------------------------------------------------------
+
+
+class Runner:
+    """One experiment run in ``out_dir``: its stage store, worlds and eyes, progress and outputs.
+
+    Args:
+        out_dir: output directory (created).
+        settings: every input of the run (see :func:`fingerprint`), JSON-able.
+        resume: continue the finished stages of a run with the same settings.
+        progress: show progress bars.
+        world_spec: the command line's ``--world`` (None: each experiment's own ``world``).
+    """
+
+    def __init__(self, out_dir: str | Path, settings: Mapping, resume: bool = False, progress: bool = True,
+                 world_spec: str | None = None):
+        self.out_dir = Path(out_dir)
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        self.store = StageStore(self.out_dir, settings, resume)
+        self.progress = progress
+        self.world_spec = world_spec
+        self.stage_wall_s: dict[str, float] = {}  # compute time of the stages run (not loaded) now
+        self._worlds: dict[tuple[str, int], Any] = {}
+        self._eyes: dict[tuple[int, float, float], Any] = {}
+        self.n_worlds_loaded = 0
+        self.n_eyes_built = 0
+
+    # ---- worlds and eyes ---------------------------------------------------------------------
+    def world_name(self, config_world: str = "default") -> str:
+        """The world a config's ``experiment.world`` means in this run (``resolve_world_name``)."""
+        from neuroant.world import resolve_world_name
+
+        return resolve_world_name(self.world_spec, config_world)
+
+    def world(self, name: str | None = None, seed: int = 0):
+        """The :class:`~neuroant.world.World` ``name`` ('default', 'empty' or a file), loaded once."""
+        from neuroant.world import load_world
+
+        key = ("default" if name is None else str(name), int(seed))
+        if key not in self._worlds:
+            self._worlds[key] = load_world(key[0], key[1])
+            self.n_worlds_loaded += 1
+        return self._worlds[key]
+
+    def world_for(self, experiment) -> Any:
+        """The world of an :class:`~neuroant.experiments.config.ExperimentConfig` in this run."""
+        return self.world(self.world_name(experiment.world), experiment.world_seed)
+
+    def eye(self, world, config, spacing_m: float | None = None):
+        """The :class:`~neuroant.vision.WorldView` on ``world`` at ``config.vision.eye_height_m``, built once.
+
+        ``spacing_m``: amplitude-grid spacing (m); default ``config.vision.grid_spacing_m``
+        (0 = exact views). Rotated worlds: ``runner.eye(...).rotated(rad)`` shares the cache.
+        """
+        from neuroant.vision import WorldView
+
+        h = float(config.vision.eye_height_m)
+        s = float(config.vision.grid_spacing_m if spacing_m is None else spacing_m)
+        key = (id(world), h, s)
+        if key not in self._eyes:
+            self._eyes[key] = (world, WorldView(world, eye_height_m=h, grid_spacing_m=s))  # world kept: id stays unique
+            self.n_eyes_built += 1
+        return self._eyes[key][1]
+
+    # ---- stages and progress -----------------------------------------------------------------
+    def bar(self, total: int | None, desc: str, unit: str = "stage"):
+        """A progress bar (silent with ``progress=False``)."""
+        return progress_bar(self.progress, total, desc, unit)
+
+    def run_stages(self, stages: Sequence[tuple[str, Callable[[], Any]]], bar=None) -> None:
+        """Run (or reload) each ``(name, fn)`` in order; ``bar`` advances one per stage."""
+        for name, fn in stages:
+            if bar is not None:
+                bar.set_postfix_str(name)
+            if not self.store.has(name):
+                t0 = time.perf_counter()
+                self.store.run(name, fn)
+                self.stage_wall_s[name] = time.perf_counter() - t0
+            if bar is not None:
+                bar.update(1)
+
+    def has(self, name: str) -> bool:
+        return self.store.has(name)
+
+    def load(self, name: str) -> Any:
+        return self.store.load(name)
+
+    # ---- atomic outputs ----------------------------------------------------------------------
+    def path(self, rel: str | Path) -> Path:
+        return self.out_dir / rel
+
+    def write_json(self, rel: str | Path, obj: Any) -> Path:
+        return atomic_write_json(self.path(rel), obj)
+
+    def write_text(self, rel: str | Path, text: str) -> Path:
+        return atomic_write_text(self.path(rel), text)
+
+    def write_csv(self, rel: str | Path, rows: Sequence[Mapping], columns: Iterable[str] | None = None) -> Path:
+        return write_csv(self.path(rel), rows, columns=None if columns is None else list(columns))
