@@ -6,8 +6,12 @@ import json
 
 import pytest
 
-import neuroant.reproduce as rp
+import neuroant.experiments.reproduce as rp
+import neuroant.vision
+import neuroant.world
 from neuroant.cli import main as cli_main
+from neuroant.experiments.config import load_overlay
+from neuroant.experiments.runner import ResumeError
 
 
 @pytest.fixture(scope="module")
@@ -39,26 +43,40 @@ def test_quick_writes_every_promised_file(quick_run):
             assert rel in report
     # one CSV row per agent x walk x preset
     rows = (out / "walks.csv").read_text().strip().splitlines()
-    assert len(rows) - 1 == rp.QUICK_AGENTS * 2 * 4
+    assert len(rows) - 1 == load_overlay("quick").agents * 2 * 4
     assert not list(out.rglob("*.tmp*")), "a temporary file was left behind"
+
+
+def _counting(monkeypatch, module, name):
+    """Count calls of ``module.name`` (still calling it)."""
+    real, calls = getattr(module, name), []
+
+    def counted(*a, **k):
+        calls.append(a)
+        return real(*a, **k)
+
+    monkeypatch.setattr(module, name, counted)
+    return calls
 
 
 def test_resume_after_interrupt_matches_uninterrupted(tmp_path, monkeypatch):
     args = dict(n_agents=2, presets=["baseline"], quick=True, progress=False, seed=5)
+    loads = _counting(monkeypatch, neuroant.world, "load_world")
+    eyes = _counting(monkeypatch, neuroant.vision, "WorldView")
     full = rp.reproduce(out_dir=tmp_path / "full", **args)
-
-    real = rp._stage_homing
+    # walks, homing and heat maps share one world; homing and heat maps share one (grid) eye
+    assert len(loads) == 1 and len(eyes) == 2
 
     def interrupted(*a, **k):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(rp, "_stage_homing", interrupted)
-    with pytest.raises(KeyboardInterrupt):
-        rp.reproduce(out_dir=tmp_path / "cut", **args)
+    with monkeypatch.context() as m:
+        m.setitem(rp.STAGE_FUNCS, "homing", interrupted)
+        with pytest.raises(KeyboardInterrupt):
+            rp.reproduce(out_dir=tmp_path / "cut", **args)
     state = json.loads((tmp_path / "cut" / "state.json").read_text())
     assert list(state["done"]) == ["walks-baseline"]
     assert not (tmp_path / "cut" / "report.md").exists()
-    monkeypatch.setattr(rp, "_stage_homing", real)
     resumed = rp.reproduce(out_dir=tmp_path / "cut", resume=True, **args)
     for key in ("presets",):
         assert json.dumps(resumed[key], sort_keys=True) == json.dumps(full[key], sort_keys=True)
@@ -68,7 +86,7 @@ def test_resume_after_interrupt_matches_uninterrupted(tmp_path, monkeypatch):
 
 def test_resume_refuses_other_settings(tmp_path):
     rp.reproduce(out_dir=tmp_path, n_agents=1, presets=["empty-world"], quick=True, progress=False)
-    with pytest.raises(rp.ReproduceError, match="other settings"):
+    with pytest.raises(ResumeError, match=r"other settings \(agents: 1 then, 2 now\)"):
         rp.reproduce(out_dir=tmp_path, n_agents=2, presets=["empty-world"], quick=True, progress=False, resume=True)
 
 

@@ -88,10 +88,14 @@ def build_presets(names: list[str] | None, quick: bool, config_path: str | Path 
         if n not in PRESETS:
             raise ReproduceError(f"unknown preset {n!r}; choose from {', '.join(PRESETS)}")
     presets = {n: Preset(n, *load_experiment(n, model, experiment)) for n in dict.fromkeys(names)}
+    _check_stages(presets)
+    return presets
+
+
+def _check_stages(presets: dict[str, Preset]) -> None:
     for p in presets.values():
         if {"homing", "heatmaps"} & set(p.experiment.stages) and "walks" not in p.experiment.stages:
             raise ReproduceError(f"preset {p.name!r}: stages {p.experiment.stages} need 'walks' for homing and heat maps")
-    return presets
 
 
 def build_configs(presets: list[str] | None, quick: bool, config_path: str | Path | None) -> dict[str, ModelConfig]:
