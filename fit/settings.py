@@ -20,6 +20,7 @@ from typing import Any
 
 from fit.objective import SurrogateSettings
 from neuroant.config import ConfigError, ModelConfig
+from neuroant.experiments.config import load_config_file
 from neuroant.sim.differentiable import RolloutOptions
 
 OPTIMISERS = ("adam",)
@@ -139,8 +140,8 @@ class FitSettings:
     # ---- the models ----------------------------------------------------------------------------
     def base_config(self) -> ModelConfig:
         """The model to start from: ``config_path`` if given, else ``ModelConfig()`` with [model]."""
-        if self.config_path:
-            return ModelConfig.from_file(self.config_path)
+        if self.config_path:  # an [experiment] section (older fitted configs) is not the model's: dropped
+            return load_config_file(self.config_path)[0]
         return ModelConfig.from_dict(self.model)
 
     def fitting_config(self, base: ModelConfig) -> ModelConfig:

@@ -14,7 +14,12 @@ import torch
 import neuroant.experiments.reproduce as rp
 from neuroant.config import ConfigError, ModelConfig
 from neuroant.errors import NeuroantError
-from neuroant.experiments.config import ExperimentConfig, load_config_file, load_experiment, load_overlay
+from neuroant.experiments.config import (
+    ExperimentConfig,
+    load_config_file,
+    load_experiment,
+    load_overlay,
+)
 from neuroant.experiments.runner import ResumeError, Runner, StageError, StageStore
 
 

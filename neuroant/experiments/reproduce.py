@@ -17,9 +17,10 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import torch
@@ -29,7 +30,13 @@ from neuroant.analysis import measures as ms
 from neuroant.brain import MushroomBody
 from neuroant.config import ModelConfig
 from neuroant.errors import NeuroantError
-from neuroant.experiments.config import PRESETS, ExperimentConfig, load_config_file, load_experiment, load_overlay
+from neuroant.experiments.config import (
+    PRESETS,
+    ExperimentConfig,
+    load_config_file,
+    load_experiment,
+    load_overlay,
+)
 from neuroant.experiments.runner import Runner, world_identity
 from neuroant.sim.homing import homing_test
 from neuroant.sim.records import WalkRecord

@@ -52,7 +52,7 @@ def _walk_figures(setup: Setup, p: Preset, rows: list[dict], out: Path, add, tar
                                                     titles=[f"after {WALK_LABELS[i]}" for i in range(len(maps))]))
     if runner.has(f"homing-{p.name}"):
         h = HomingResult(**runner.load(f"homing-{p.name}"))
-        A, S, R = h.success.shape
+        _, S, R = h.success.shape
         labels = [f"after {WALK_LABELS[s]}" for s in range(S)]
         add(f"{k}_success_grid", fig.plot_success_grid(h.success, h.release_xy_m, out / f"{k}_homing_success_grid.png",
                                                        stage_labels=labels))

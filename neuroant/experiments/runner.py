@@ -26,11 +26,25 @@ from typing import Any
 import torch
 
 from neuroant import __version__
-from neuroant.analysis.report import atomic_write_bytes, atomic_write_json, atomic_write_text, write_csv
+from neuroant.analysis.report import (
+    atomic_write_bytes,
+    atomic_write_json,
+    atomic_write_text,
+    write_csv,
+)
 from neuroant.errors import NeuroantError
 
-__all__ = ["StageError", "ResumeError", "StageStore", "Runner", "fingerprint", "flatten", "check_plain",
-           "world_identity", "sha256_file"]
+__all__ = [
+    "ResumeError",
+    "Runner",
+    "StageError",
+    "StageStore",
+    "check_plain",
+    "fingerprint",
+    "flatten",
+    "sha256_file",
+    "world_identity",
+]
 
 
 class StageError(NeuroantError, ValueError):
