@@ -200,7 +200,7 @@ def cue_weights_by_bin(weights, active, n_bins: int = 10) -> CueWeightBins:
     """Mean normalised cue weights per normalised-step bin and per walk.
 
     Args:
-        weights: ``(T, B, 3)`` normalised weights, as in ``WalkRecord.weights``.
+        weights: ``(T, B, C)`` normalised weights, as in ``WalkRecord.weights`` (one column per cue).
         active: ``(T, B)`` bool, as in ``WalkRecord.active``.
         n_bins: number of equal bins over the walk.
 
@@ -209,8 +209,8 @@ def cue_weights_by_bin(weights, active, n_bins: int = 10) -> CueWeightBins:
     """
     w = _np(weights, "weights")
     a = _np(active, "active", bool)
-    if w.ndim != 3 or w.shape[2] != 3:
-        raise MeasureError(f"weights: expected shape (T, B, 3), got {w.shape}")
+    if w.ndim != 3:
+        raise MeasureError(f"weights: expected shape (T, B, C), got {w.shape}")
     if a.shape != w.shape[:2]:
         raise MeasureError(f"active: expected shape {w.shape[:2]} to match weights, got {a.shape}")
     if not isinstance(n_bins, int | np.integer) or n_bins < 1:
@@ -221,7 +221,7 @@ def cue_weights_by_bin(weights, active, n_bins: int = 10) -> CueWeightBins:
     k = np.cumsum(a, 0) - 1
     bins = np.minimum((k * n_bins) // np.maximum(n, 1)[None, :], n_bins - 1)
     tt, bb = np.nonzero(a)
-    sums = np.zeros((B, n_bins, 3))
+    sums = np.zeros((B, n_bins, w.shape[2]))
     cnts = np.zeros((B, n_bins))
     np.add.at(sums, (bb, bins[tt, bb]), w[tt, bb])
     np.add.at(cnts, (bb, bins[tt, bb]), 1.0)
@@ -280,8 +280,10 @@ def distance_traces(record: WalkRecord, n_points: int = 50) -> tuple[np.ndarray,
 
 
 def mbon_traces(record: WalkRecord, n_points: int = 50) -> tuple[np.ndarray, np.ndarray]:
-    """r_mbon over normalised steps: ``(s (P,), traces (B, P))``."""
-    return normalised_traces(record.r_mbon, record.n_steps, n_points)
+    """r_mbon over normalised steps: ``(s (P,), traces (B, P))``, from the first view (time point 1,
+    read at the start) to the last (time point 0 holds no view)."""
+    n = _np(record.n_steps, "n_steps", np.int64)
+    return normalised_traces(_np(record.r_mbon, "r_mbon")[1:], np.maximum(n - 1, 0), n_points)
 
 
 # ----------------------------------------------------------------------------- prediction measures
@@ -309,6 +311,13 @@ def downwind_lean_m(record: WalkRecord, wind_direction_rad: float) -> np.ndarray
 # ----------------------------------------------------------------------------- per-walk table
 
 
+def cue_columns(record: WalkRecord) -> list[str]:
+    """The walk-table columns of ``record``'s cue weights, in its weight order (``alpha_odour``, ...)."""
+    from neuroant.brain import cues
+
+    return [cues.get(n).column for n in record.cue_names]
+
+
 def walk_table(
     records: Sequence[WalkRecord],
     area_subsample: Callable[[int], int] = default_area_subsample,
@@ -318,8 +327,10 @@ def walk_table(
 
     Columns: agent, walk, n_steps, planned_steps, n_scans (pirouettes counted in step_kind),
     max_distance_m, area_m2 (subsampling ``area_subsample(walk)``), tortuosity_rad,
-    alpha_odour, beta_pi, gamma_vision (mean normalised weights over the walk's steps),
-    r_mbon_start (the first view, read at the start: time point 1), r_mbon_final (mean over the last ``final_window`` time points),
+    one column per cue of ``record.cue_names``, named by the cue registry (``alpha_odour``,
+    ``beta_pi``, ``gamma_vision``: the mean normalised weight over the walk's steps),
+    r_mbon_start (the first view, read at the start: time point 1), r_mbon_final (mean over the
+    views of the last ``final_window`` time points; time point 0 has none),
     success (the walk ended at the nest).
     """
     if len(records) == 0:
@@ -339,9 +350,10 @@ def walk_table(
         tort = tortuosity_batch_rad(rec)
         scans = scan_count(np.where(mask, _np(rec.step_kind, "step_kind", np.int64), 0))
         cw = cue_weights_by_bin(rec.weights, rec.active, n_bins=1).per_walk
+        columns = cue_columns(rec)
         r = _np(rec.r_mbon, "r_mbon")
         t = np.arange(r.shape[0])[:, None]
-        last = mask & (t > (n[None, :] - final_window))
+        last = mask & (t > (n[None, :] - final_window)) & (t >= 1)
         r_final = np.where(last, r, 0.0).sum(0) / last.sum(0)
         planned = _np(rec.planned_steps, "planned_steps", np.int64)
         success = _np(rec.success, "success", bool)
@@ -356,9 +368,7 @@ def walk_table(
                     "max_distance_m": float(dmax[b]),
                     "area_m2": float(area[b]),
                     "tortuosity_rad": float(tort[b]),
-                    "alpha_odour": float(cw[b, 0]),
-                    "beta_pi": float(cw[b, 1]),
-                    "gamma_vision": float(cw[b, 2]),
+                    **{col: float(cw[b, c]) for c, col in enumerate(columns)},
                     "r_mbon_start": float(r[min(1, r.shape[0] - 1), b]),
                     "r_mbon_final": float(r_final[b]),
                     "success": bool(success[b]),

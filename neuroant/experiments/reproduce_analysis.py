@@ -18,9 +18,16 @@ from neuroant.sim.homing import HomingResult
 
 HOMING_COLUMNS = ("preset", "agent", "stage", "release", "release_x_m", "release_y_m", "release_dist_m", "success",
                   "steps", "final_dist_m")
-MEDIAN_KEYS = ("n_steps", "n_scans", "max_distance_m", "area_m2", "tortuosity_rad", "r_mbon_final", "alpha_odour",
-               "beta_pi", "gamma_vision")
-VISION_KEYS = ("tortuosity_rad", "n_scans", "alpha_odour", "beta_pi", "gamma_vision")
+# the cue-weight columns (alpha_odour, ...) follow these, named by the records' cues
+MEDIAN_KEYS = ("n_steps", "n_scans", "max_distance_m", "area_m2", "tortuosity_rad", "r_mbon_final")
+VISION_KEYS = ("tortuosity_rad", "n_scans")
+
+
+def _weight_columns() -> set[str]:
+    """The walk-table columns of every registered cue's weight."""
+    from neuroant.brain import cues
+
+    return {cues.get(n).column for n in cues.registered()}
 
 
 def _medians(rows: list[dict], keys: tuple[str, ...]) -> list[dict]:
@@ -43,9 +50,9 @@ def homing_table(h: HomingResult, near_max_m: float) -> ms.HomingSuccess:
                                    far_m=(near_max_m + 1e-9, float("inf")))
 
 
-def _walk_metrics(rows: list[dict], targets) -> dict[str, Any]:
+def _walk_metrics(rows: list[dict], targets, cue_columns: list[str]) -> dict[str, Any]:
     """Medians per walk, the fraction inside the biological ranges, and the growth checks."""
-    pm: dict[str, Any] = {"medians": _medians(rows, MEDIAN_KEYS)}
+    pm: dict[str, Any] = {"medians": _medians(rows, MEDIAN_KEYS + tuple(cue_columns))}
     inside = {}
     for stat in ("max_distance_m", "area_m2"):
         walks = [w for w in sorted({r["walk"] for r in rows}) if w in targets.walks(stat)]
@@ -131,7 +138,8 @@ def analyse(setup: Setup) -> dict:
         for r in rows:
             r["preset"] = p.name
         walk_rows += rows
-        pm = _walk_metrics(rows, targets)
+        cue_cols = ms.cue_columns(recs[0])
+        pm = _walk_metrics(rows, targets, cue_cols)
         control = control_of(setup, p)
         if "downwind_lean" in p.experiment.comparisons:
             wind = p.model.lateral_horn.wind_direction_rad
@@ -152,6 +160,6 @@ def analyse(setup: Setup) -> dict:
             b = [r for r in walk_rows if r["preset"] == p.name]
             metrics["vision_comparison"] = {
                 k: {"normal": float(np.mean(ms.column(a, k))), "reduced": float(np.mean(ms.column(b, k)))}
-                for k in VISION_KEYS
+                for k in VISION_KEYS + tuple(k for k in a[0] if k in _weight_columns())
             }
     return {"metrics": metrics, "walk_rows": walk_rows, "homing_rows": homing_rows}
