@@ -51,15 +51,23 @@ import torch
 
 from neuroant import __version__
 from neuroant.analysis import measures as ms
-from neuroant.analysis.measures import downwind_lean_m, inward_index  # noqa: F401 (re-exported)
-from neuroant.analysis.report import (
-    Markdown,
-    atomic_write_bytes,
-    atomic_write_json,
-    file_digest,
-    write_csv,
+from neuroant.analysis.agreement import resultant_ratio, step_disagreement_deg  # noqa: F401 (re-exported)
+from neuroant.analysis.figures import (
+    plot_equivalence,
+    plot_homing,
+    plot_paired_trajectories,
+    plot_predictions,
+    plot_static_sweep,
+    plot_step_agreement,
 )
-from neuroant.analysis.statistics import paired_comparison, tost_paired
+from neuroant.analysis.measures import downwind_lean_m, inward_index  # noqa: F401 (re-exported)
+from neuroant.analysis.report import Markdown, atomic_write_json, file_digest, write_csv
+from neuroant.analysis.statistics import (  # noqa: F401 (power_t_test, required_sample_size: re-exported)
+    equivalence_rows,
+    power_t_test,
+    prediction_row,
+    required_sample_size,
+)
 from neuroant.bench.ring import conflict_table, shift_errors
 from neuroant.brain import MushroomBody, RingAttractor
 from neuroant.brain.central_complex import wrap_angle
@@ -178,10 +186,6 @@ def _bar(progress: bool, desc: str, unit: str, total: int | None = None):
     return tqdm(total=total, unit=unit, desc=desc, leave=False)
 
 
-def _unit(angle: torch.Tensor) -> torch.Tensor:
-    return torch.stack([torch.cos(angle), torch.sin(angle)], dim=-1)
-
-
 def replay_check(replay: StepReplay, record: WalkRecord, own: str) -> dict:
     """Largest absolute differences between the replay and the record (0 = bit for bit).
 
@@ -194,20 +198,6 @@ def replay_check(replay: StepReplay, record: WalkRecord, own: str) -> dict:
 
     return {"r_mbon": worst(replay.r_mbon, record.r_mbon), "weights_norm": worst(replay.weights_norm, record.weights),
             "offset_rad": worst(replay.offset_rad, record.offset_rad), "fusion": own}
-
-
-def step_disagreement_deg(replay: StepReplay) -> torch.Tensor:
-    """``(T, B)`` |angle between the ring's and the vector sum's Learning Vectors| (deg); NaN off LV steps."""
-    d = wrap_angle(replay.theta_lv_rad["ring"] - replay.theta_lv_rad["vector"]).abs()
-    return torch.where(replay.lv_step, torch.rad2deg(d), torch.full_like(d, float("nan")))
-
-
-def resultant_ratio(replay: StepReplay) -> torch.Tensor:
-    """``(T, B)`` |H| / sum of the weights of the vector sum: 1 = cues aligned, 0 = they cancel."""
-    h = (replay.weights[..., None] * _unit(replay.cue_angles_rad)).sum(-2)
-    total = replay.weights.sum(-1)
-    return torch.where(total > 0, h.norm(dim=-1) / torch.where(total > 0, total, torch.ones_like(total)),
-                       torch.full_like(total, float("nan")))
 
 
 def _percentiles(x: np.ndarray) -> dict:
@@ -270,30 +260,6 @@ def homing_test_fused(
     return homing_test(stage_mbs, eye, config, keys, progress=progress, fusion=fusion)
 
 
-def equivalence_rows(a: np.ndarray, b: np.ndarray, margin_fraction: float, alpha: float = 0.05) -> dict:
-    """Paired TOST of ``b`` (ring) against ``a`` (vector), margin = ``margin_fraction`` x |mean(a)|.
-
-    Returns the means, the difference ring - vector and its (1 - 2 alpha) CI, both absolute and
-    as a fraction of the vector mean, the TOST p and verdict, and a plain paired test
-    (:func:`neuroant.analysis.statistics.paired_comparison`) of any difference at all.
-    """
-    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
-    ref = float(np.mean(a))
-    out = {"vector_mean": ref, "ring_mean": float(np.mean(b)), "n": int(a.size)}
-    margin = margin_fraction * abs(ref)
-    if not margin > 0:
-        return {**out, "margin": 0.0, "diff": float(np.mean(b - a)), "equivalent": None,
-                "note": "vector mean is 0: a relative margin is undefined"}
-    t = tost_paired(b, a, margin=margin, alpha=alpha)
-    pc = paired_comparison(b, a)
-    return {
-        **out, "margin": margin, "diff": t.diff, "ci_lo": t.ci[0], "ci_hi": t.ci[1],
-        "diff_rel": t.diff / abs(ref), "ci_lo_rel": t.ci[0] / abs(ref), "ci_hi_rel": t.ci[1] / abs(ref),
-        "tost_p": t.p, "equivalent": bool(t.equivalent), "difference_test": pc.test, "difference_p": pc.p,
-        "note": "",
-    }  # fmt: skip
-
-
 def _homing_table(h: HomingResult, config: ModelConfig) -> ms.HomingSuccess:
     """Success near (up to ``homing.near_max_m``), far and all, as ``reproduce`` bands them."""
     near = config.homing.near_max_m
@@ -325,87 +291,6 @@ def behavioural_equivalence(rows: dict[str, list[dict]], homing: dict[str, Homin
         verdicts[m] = {"equivalent_walks": sum(bool(r["equivalent"]) for r in tested), "tested_walks": len(tested),
                        "walks": len(sub), "all_equivalent": bool(tested) and all(r["equivalent"] for r in tested)}
     return {"margin_fraction": margin_fraction, "alpha": 0.05, "rows": out, "verdicts": verdicts}
-
-
-# ============================================================================================
-# 4. Predictions: manipulations that would tell the fusions apart, and the power they need
-# ============================================================================================
-
-
-def power_t_test(effect_size: float, n: int, alpha: float = 0.05, design: str = "paired") -> float:
-    """Power of a two-sided t-test at standardised effect ``effect_size``.
-
-    ``design='paired'`` (or a one-sample test): ``n`` subjects, df ``n - 1``, noncentrality
-    ``d sqrt(n)``; ``'two_sample'``: ``n`` per group, df ``2n - 2``, noncentrality ``d sqrt(n / 2)``.
-    """
-    from scipy import stats
-
-    if design not in ("paired", "two_sample"):
-        raise RingTestError(f"design must be 'paired' or 'two_sample', got {design!r}")
-    if n < 2:
-        raise RingTestError(f"n must be >= 2, got {n}")
-    d = abs(float(effect_size))
-    df, nc = (n - 1, d * math.sqrt(n)) if design == "paired" else (2 * n - 2, d * math.sqrt(n / 2))
-    tc = stats.t.ppf(1 - alpha / 2, df)
-    return float(stats.nct.sf(tc, df, nc) + stats.nct.cdf(-tc, df, nc))
-
-
-def required_sample_size(effect_size: float, alpha: float = 0.05, power: float = 0.8, design: str = "paired",
-                         n_max: int = 1_000_000) -> int | None:
-    """Smallest ``n`` (subjects, or per group for ``'two_sample'``) reaching ``power``; None if above ``n_max``."""
-    if not 0 < power < 1 or not 0 < alpha < 1:
-        raise RingTestError(f"power and alpha must lie in (0, 1), got {power}, {alpha}")
-    d = abs(float(effect_size))
-    if not math.isfinite(d) or d == 0:
-        return None
-    if power_t_test(d, 2, alpha, design) >= power:
-        return 2
-    lo, hi = 2, 4  # power grows with n: double until it is reached (the noncentrality stays moderate), then bisect
-    while power_t_test(d, hi, alpha, design) < power:
-        if hi >= n_max:
-            return None
-        lo, hi = hi, min(2 * hi, n_max)
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if power_t_test(d, mid, alpha, design) >= power:
-            hi = mid
-        else:
-            lo = mid
-    return hi
-
-
-def _sd_pooled(x: np.ndarray, y: np.ndarray) -> float:
-    return float(math.sqrt((np.var(x, ddof=1) + np.var(y, ddof=1)) / 2)) if x.size > 1 else float("nan")
-
-
-def prediction_row(control: dict[str, np.ndarray], treated: dict[str, np.ndarray], alpha: float = 0.05,
-                   power: float = 0.8) -> dict:
-    """Effect of a manipulation under each fusion and what an experiment needs to tell them apart.
-
-    ``control``/``treated`` map fusion -> per-agent values (same agents). The manipulation's effect
-    per agent is ``treated - control``. ``d_paired`` = difference of the two fusions' mean effects
-    over the pooled s.d. of the effects (an experiment measuring each ant's effect, compared with
-    the two predictions); ``d_two_sample`` = difference of the treated means over their pooled
-    s.d. Sample sizes for power ``power`` at two-sided ``alpha``; None = not reachable (no
-    difference, or above a million).
-    """
-    eff = {f: np.asarray(treated[f], float) - np.asarray(control[f], float) for f in FUSIONS}
-    delta = float(eff["ring"].mean() - eff["vector"].mean())
-    sd_eff = _sd_pooled(eff["ring"], eff["vector"])
-    sd_tr = _sd_pooled(np.asarray(treated["ring"], float), np.asarray(treated["vector"], float))
-    d_paired = delta / sd_eff if sd_eff > 0 else (0.0 if delta == 0 else float("inf"))
-    diff_tr = float(np.mean(treated["ring"]) - np.mean(treated["vector"]))
-    d_two = diff_tr / sd_tr if sd_tr > 0 else (0.0 if diff_tr == 0 else float("inf"))
-    same_agents = paired_comparison(eff["ring"], eff["vector"])
-    return {
-        "effect_vector": float(eff["vector"].mean()), "effect_ring": float(eff["ring"].mean()),
-        "effect_vector_p": paired_comparison(treated["vector"], control["vector"]).p,
-        "effect_ring_p": paired_comparison(treated["ring"], control["ring"]).p,
-        "treated_vector": float(np.mean(treated["vector"])), "treated_ring": float(np.mean(treated["ring"])),
-        "delta": delta, "d_paired": d_paired, "n_paired": required_sample_size(d_paired, alpha, power, "paired"),
-        "d_two_sample": d_two, "n_two_sample_per_group": required_sample_size(d_two, alpha, power, "two_sample"),
-        "model_difference_p": same_agents.p, "model_difference_test": same_agents.test, "n_agents": int(eff["ring"].size),
-    }  # fmt: skip
 
 
 # ============================================================================================
@@ -552,212 +437,6 @@ def _analyse(setup: _Setup, store: StageStore) -> dict:
     return {"metrics": metrics, "rows": rows, "results": results, "replays": replays, "homing": homing}
 
 
-# ---------------------------------------------------------------------------------- figures
-
-_COLORS = {"vector": "#0072b2", "ring": "#d55e00"}
-_STYLE = {"font.size": 8, "axes.titlesize": 9, "axes.labelsize": 8, "legend.fontsize": 7, "xtick.labelsize": 7,
-          "ytick.labelsize": 7, "axes.spines.top": False, "axes.spines.right": False, "lines.linewidth": 1.0}
-
-
-def _figure(w: float, h: float):
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(w, h), layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def _save(fig, path: Path) -> Path:
-    import io
-
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=150, metadata={"Software": None})
-    return atomic_write_bytes(path, buf.getvalue())
-
-
-def plot_static_sweep(static: dict, path: Path) -> Path:
-    """Decoded angle and its error against the vector sum over conflict, per weight ratio."""
-    import matplotlib
-
-    with matplotlib.rc_context(_STYLE):
-        fig = _figure(7.0, 2.8)
-        ax1, ax2 = fig.subplots(1, 2)
-        cmap = matplotlib.colormaps["viridis"]
-        ratios = [s["ratio"] for s in static["summary"]]
-        for i, ratio in enumerate(ratios):
-            c = cmap(i / max(len(ratios) - 1, 1))
-            sub = [r for r in static["rows"] if r["ratio"] == ratio and r["defined"]]
-            x = [r["conflict_deg"] for r in sub]
-            ax1.plot(x, [r["vs_deg"] for r in sub], "--", color=c, linewidth=0.8)
-            ax1.plot(x, [r["ring_deg"] for r in sub], "-", color=c, label=f"{ratio:g}:1")
-            ax2.plot(x, [r["error_deg"] for r in sub], "-", color=c, label=f"{ratio:g}:1")
-            s = next(s for s in static["summary"] if s["ratio"] == ratio)
-            if s["halfway_from_deg"] is not None:
-                r0 = next(r for r in sub if r["conflict_deg"] == s["halfway_from_deg"])
-                ax2.plot([r0["conflict_deg"]], [r0["error_deg"]], "v", color=c, markersize=5)
-        ax1.set_xlabel("cue conflict (deg)")
-        ax1.set_ylabel("decoded angle (deg)")
-        ax1.set_title("ring (solid) vs vector sum (dashed)")
-        ax1.legend(title="weight ratio", frameon=False)
-        ax2.axhspan(-5, 5, color="0.9", zorder=0)
-        ax2.axhline(0, color="0.5", linewidth=0.6)
-        ax2.set_xlabel("cue conflict (deg)")
-        ax2.set_ylabel("ring - vector sum (deg)")
-        ax2.set_title("error; ▼ = winner-take-all onset; band ±5 deg")
-        return _save(fig, path)
-
-
-def plot_step_agreement(replays: dict[str, list[StepReplay]], path: Path) -> Path:
-    """Distribution of |Δθ_LV| on LV steps per walk, and its median against the cues' resultant ratio."""
-    import matplotlib
-
-    with matplotlib.rc_context(_STYLE):
-        fig = _figure(7.0, 2.8)
-        ax1, ax2 = fig.subplots(1, 2)
-        pooled_x, pooled_r = [], []
-        K = max(len(v) for v in replays.values())
-        cmap = matplotlib.colormaps["plasma"]
-        for k in range(K):
-            xs = []
-            for reps in replays.values():
-                if k < len(reps):
-                    d = step_disagreement_deg(reps[k])
-                    m = ~torch.isnan(d)
-                    xs.append(d[m].numpy())
-                    pooled_x.append(d[m].numpy())
-                    pooled_r.append(resultant_ratio(reps[k])[m].numpy())
-            x = np.sort(np.concatenate(xs)) if xs else np.zeros(0)
-            if x.size:
-                ax1.plot(np.maximum(x, 1e-3), 1 - np.arange(x.size) / x.size, color=cmap(k / max(K, 2)), label=f"LW{k + 1}")
-        ax1.set_xscale("log")
-        ax1.set_xlabel("|θ_LV ring − θ_LV vector| (deg)")
-        ax1.set_ylabel("fraction of LV steps ≥ x")
-        ax1.set_title("step-level disagreement along the walks")
-        ax1.axvline(5, color="0.6", linestyle=":")
-        ax1.legend(frameon=False)
-        x = np.concatenate(pooled_x) if pooled_x else np.zeros(0)
-        r = np.concatenate(pooled_r) if pooled_r else np.zeros(0)
-        if x.size:
-            ax2.plot(r, x, ".", color="0.6", markersize=1, alpha=0.3, rasterized=True)
-            edges = np.linspace(0, 1, 11)
-            mid, med, p90 = [], [], []
-            for lo, hi in zip(edges[:-1], edges[1:]):
-                sel = (r >= lo) & (r <= hi)
-                if sel.sum() >= 5:
-                    mid.append((lo + hi) / 2)
-                    med.append(np.median(x[sel]))
-                    p90.append(np.percentile(x[sel], 90))
-            ax2.plot(mid, med, "o-", color="black", markersize=3, label="median")
-            ax2.plot(mid, p90, "s--", color="black", markersize=3, label="90th percentile")
-            ax2.set_yscale("symlog", linthresh=1.0)
-            ax2.legend(frameon=False)
-        ax2.set_xlabel("|H| / Σ weights (1 = cues agree)")
-        ax2.set_ylabel("|Δθ_LV| (deg)")
-        ax2.set_title("disagreement grows with cue conflict")
-        return _save(fig, path)
-
-
-def plot_equivalence(eq: dict, path: Path) -> Path:
-    """Forest plot: ring - vector as a fraction of the vector mean, 90% CI, against ± margin."""
-    import matplotlib
-
-    rows = [r for r in eq["rows"] if r.get("equivalent") is not None]
-    with matplotlib.rc_context(_STYLE):
-        fig = _figure(5.5, 0.5 + 0.16 * max(len(rows), 1))
-        ax = fig.subplots()
-        m = eq["margin_fraction"]
-        ax.axvspan(-m, m, color="0.9", zorder=0)
-        ax.axvline(0, color="0.5", linewidth=0.6)
-        y = np.arange(len(rows))[::-1]
-        for yi, r in zip(y, rows):
-            c = "#1a9850" if r["equivalent"] else "#d73027"
-            ax.plot([r["ci_lo_rel"], r["ci_hi_rel"]], [yi, yi], color=c, linewidth=1.2)
-            ax.plot([r["diff_rel"]], [yi], "o", color=c, markersize=3)
-        ax.set_yticks(y, [f"{r['measure']} LW{r['walk']}" if not r["measure"].startswith("homing")
-                          else f"{r['measure']} after LW{r['walk']}" for r in rows])
-        ax.set_xlabel("(ring − vector) / vector mean, 90% CI; band = TOST margin")
-        ax.set_title("TOST: green = equivalent, red = not shown equivalent")
-        lim = max([abs(v) for r in rows for v in (r["ci_lo_rel"], r["ci_hi_rel"])] + [2 * m])
-        ax.set_xlim(-min(lim * 1.05, 5.0), min(lim * 1.05, 5.0))
-        return _save(fig, path)
-
-
-def plot_paired_trajectories(results: dict[str, LearningWalkResult], path: Path, agents: Sequence[int]) -> Path:
-    """The same agents' walks with each fusion, overlaid; agents in rows, walks in columns."""
-    import matplotlib
-    from matplotlib.lines import Line2D
-
-    with matplotlib.rc_context(_STYLE):
-        K = len(results["vector"].records)
-        fig = _figure(1.9 * K + 0.3, 1.8 * len(agents) + 0.5)
-        axes = fig.subplots(len(agents), K, squeeze=False)
-        for j in range(K):
-            recs = {f: results[f].records[j] for f in FUSIONS}
-            lim = 1.08 * max(float(recs[f].xy_m[: int(recs[f].n_steps[b]) + 1, b].norm(dim=-1).max())
-                             for f in FUSIONS for b in agents) or 0.01
-            for i, b in enumerate(agents):
-                ax = axes[i, j]
-                for f, rec in recs.items():
-                    p = rec.xy_m[: int(rec.n_steps[b]) + 1, b].numpy()
-                    ax.plot(p[:, 0], p[:, 1], color=_COLORS[f], linewidth=0.6, alpha=0.85)
-                ax.plot([0], [0], "^", color="black", markersize=4)
-                ax.set_xlim(-lim, lim)
-                ax.set_ylim(-lim, lim)
-                ax.set_aspect("equal")
-                if i == 0:
-                    ax.set_title(f"LW{j + 1}")
-                if j == 0:
-                    ax.set_ylabel(f"agent {b}\ny (m)")
-        fig.legend(handles=[Line2D([], [], color=_COLORS[f], label=f"{f} fusion") for f in FUSIONS],
-                   loc="outside lower center", ncols=2, frameon=False)
-        return _save(fig, path)
-
-
-def plot_homing(homing: dict[str, dict], path: Path) -> Path:
-    """Homing success (all releases) per stage, both fusions."""
-    import matplotlib
-
-    with matplotlib.rc_context(_STYLE):
-        fig = _figure(3.2, 2.4)
-        ax = fig.subplots()
-        for f, h in homing.items():
-            s = np.arange(1, len(h["all"]) + 1)
-            ax.plot(s, h["all"], "o-", color=_COLORS[f], label=f"{f}: all")
-            if h["near"] is not None:
-                ax.plot(s, h["near"], "s--", color=_COLORS[f], alpha=0.6, label=f"{f}: near")
-        ax.set_xticks(s, [f"after LW{k}" for k in s])
-        ax.set_ylim(0, 1)
-        ax.set_ylabel("homing success")
-        ax.legend(frameon=False)
-        return _save(fig, path)
-
-
-def plot_predictions(preds: dict, path: Path) -> Path:
-    """Effect sizes that would separate the fusions and the ants a paired experiment would need."""
-    import matplotlib
-
-    rows = preds["rows"]
-    with matplotlib.rc_context(_STYLE):
-        fig = _figure(7.5, 0.9 + 0.17 * max(len(rows), 1))
-        ax1, ax2 = fig.subplots(1, 2, sharey=True)
-        y = np.arange(len(rows))[::-1]
-        short = {"asymmetric odour (wind plume)": "plume"}
-        labels = [f"{short.get(r['condition'], r['condition'].replace('panorama rotated', 'rotated'))}: "
-                  f"{r['measure']} LW{r['walk']}" for r in rows]
-        d = [abs(r["d_paired"]) if math.isfinite(r["d_paired"]) else 0.0 for r in rows]
-        ax1.barh(y, d, color="0.5")
-        ax1.set_yticks(y, labels)
-        ax1.set_xlabel("|d| = Δ predicted effect / s.d.")
-        for thr in (0.2, 0.5, 0.8):
-            ax1.axvline(thr, color="0.8", linestyle=":")
-        n = [r["n_paired"] if r["n_paired"] is not None else np.nan for r in rows]
-        ax2.barh(y, n, color="#7570b3")
-        ax2.set_xscale("log")
-        ax2.set_xlabel(f"ants needed (paired t, power {preds['power']:g})")
-        return _save(fig, path)
-
-
 # ---------------------------------------------------------------------------------- report
 
 
@@ -780,7 +459,15 @@ def _verdict(v: dict) -> str:
 
 
 def _report(setup: _Setup, m: dict, figs: dict[str, str], command: str) -> Path:
+    """``report.md``: the run's settings, then one section per part of the test (module docstring)."""
     md = Markdown(setup.out_dir)
+    _report_header(md, m, command)
+    for section in (_report_static, _report_steps, _report_equivalence, _report_predictions):
+        section(md, m, figs, setup.out_dir)
+    return md.write(setup.out_dir / "report.md")
+
+
+def _report_header(md: Markdown, m: dict, command: str) -> None:
     s = m["settings"]
     md.heading("Ring attractor versus vector sum: the paper's neural hypothesis tested")
     md.paragraph(
@@ -790,6 +477,10 @@ def _report(setup: _Setup, m: dict, figs: dict[str, str], command: str) -> Path:
         f"Computing the {len(m['stage_wall_all_runs_s'])} stages took {sum(m['stage_wall_all_runs_s'].values()):.0f} s "
         f"(this run computed {len(m['stage_wall_s'])} of them; its wall time: {m['wall_time_s']:.0f} s)."
     )
+
+
+def _report_static(md: Markdown, m: dict, figs: dict[str, str], out: Path) -> None:
+    """1. Static agreement: the two-cue sweep and the winner-take-all threshold."""
     st = m["static"]
     md.heading("1. Static agreement", 2)
     eq1 = next(x for x in st["summary"] if x["ratio"] == 1.0) if any(x["ratio"] == 1.0 for x in st["summary"]) else None
@@ -807,8 +498,12 @@ def _report(setup: _Setup, m: dict, figs: dict[str, str], command: str) -> Path:
                "bench rule from (deg)": x["wta_from_deg"]} for x in st["summary"]])
     md.paragraph("Offset mechanism, max |θ(L) − (θ_H + L)| (deg): " + ", ".join(
         f"{e['offset_deg']:g}: {e['max_error_deg']:.2f}" for e in st["shift_errors"]))
-    md.image(setup.out_dir / figs["static"], "static sweep")
+    md.image(out / figs["static"], "static sweep")
 
+
+def _report_steps(md: Markdown, m: dict, figs: dict[str, str], out: Path) -> None:
+    """2. Step-level agreement along the replayed walks, and the replay check."""
+    s = m["settings"]
     sa = m["steps"]
     md.heading("2. Step-level agreement along the walks", 2)
     a = sa["all"]
@@ -827,8 +522,11 @@ def _report(setup: _Setup, m: dict, figs: dict[str, str], command: str) -> Path:
              columns=["resultant_from", "resultant_to", "n_steps", "median_deg", "p90_deg", "max_deg"])
     worst = max((abs(v) for c in sa["replay_check"].values() for x in c for k, v in x.items() if k != "fusion"), default=0.0)
     md.paragraph(f"Replay check: the replayed novelty, weights and offsets match the recorded ones within {worst:.2g}.")
-    md.image(setup.out_dir / figs["steps"], "step-level agreement")
+    md.image(out / figs["steps"], "step-level agreement")
 
+
+def _report_equivalence(md: Markdown, m: dict, figs: dict[str, str], out: Path) -> None:
+    """3. Behavioural equivalence: TOST verdicts, the per-walk rows, medians and homing success."""
     eq = m["equivalence"]
     md.heading("3. Behavioural equivalence", 2)
     md.paragraph(f"Paired TOST (same agents), margin ±{eq['margin_fraction']:.0%} of the vector model's mean, "
@@ -847,11 +545,15 @@ def _report(setup: _Setup, m: dict, figs: dict[str, str], command: str) -> Path:
         md.paragraph("Homing success (mean over agents) after each walk:")
         md.table([{"fusion": f, "band": band, **{f"after LW{i + 1}": v for i, v in enumerate(vals)}}
                   for f, h in m["homing"].items() for band, vals in h.items() if vals is not None])
-    md.image(setup.out_dir / figs["equivalence"], "equivalence")
-    md.image(setup.out_dir / figs["trajectories"], "paired trajectories")
+    md.image(out / figs["equivalence"], "equivalence")
+    md.image(out / figs["trajectories"], "paired trajectories")
     if "homing" in figs:
-        md.image(setup.out_dir / figs["homing"], "homing")
+        md.image(out / figs["homing"], "homing")
 
+
+def _report_predictions(md: Markdown, m: dict, figs: dict[str, str], out: Path) -> None:
+    """4. The manipulations that would tell the fusions apart, and the ants they need."""
+    s = m["settings"]
     pr = m["predictions"]
     md.heading("4. What would tell them apart in an ant", 2)
     md.paragraph(
@@ -875,8 +577,7 @@ def _report(setup: _Setup, m: dict, figs: dict[str, str], command: str) -> Path:
     else:
         md.paragraph(f"No manipulation's predicted difference between the fusions is significant in this simulation "
                      f"({s['n_agents']} agents, paired, α 0.05).")
-    md.image(setup.out_dir / figs["predictions"], "predictions")
-    return md.write(setup.out_dir / "report.md")
+    md.image(out / figs["predictions"], "predictions")
 
 
 def _figures(setup: _Setup, analysis: dict) -> dict[str, str]:

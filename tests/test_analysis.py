@@ -256,6 +256,84 @@ def test_bootstrap_ci():
         statistics.bootstrap_ci(x, np.mean, 10, 5)
 
 
+
+# Library equality: our wrappers must give the libraries' numbers on fixed data (and the
+# textbook formulae they replaced, so that a library change that moves a number shows here).
+
+_A = np.array([2.1, 3.4, 1.9, 4.2, 3.3, 2.8, 3.9, 2.2, 3.1, 2.6, 3.7, 2.9])
+_B = np.array([2.0, 3.1, 2.2, 3.9, 3.0, 2.9, 3.5, 2.3, 2.7, 2.6, 3.2, 3.0])
+
+
+def test_tost_equals_statsmodels():
+    from statsmodels.stats.weightstats import ttost_ind, ttost_paired
+
+    t = statistics.tost_paired(_A, _B, margin=0.3)
+    p, (_, p1, _), (_, p2, _) = ttost_paired(_A, _B, -0.3, 0.3)
+    assert (t.p, t.p_lower, t.p_upper) == (p, p1, p2)
+    d = _A - _B
+    se = d.std(ddof=1) / math.sqrt(d.size)
+    assert t.ci == pytest.approx((d.mean() - st.t.ppf(0.95, d.size - 1) * se, d.mean() + st.t.ppf(0.95, d.size - 1) * se))
+    assert t.p_lower == pytest.approx(st.t.sf((d.mean() + 0.3) / se, d.size - 1), rel=1e-12)
+    for equal_var, usevar in ((False, "unequal"), (True, "pooled")):
+        ti = statistics.tost_independent(_A, _B[:9], margin=0.5, equal_var=equal_var)
+        p, (_, p1, df1), (_, p2, _) = ttost_ind(_A, _B[:9], -0.5, 0.5, usevar=usevar)
+        assert (ti.p, ti.p_lower, ti.p_upper) == (p, p1, p2) and ti.df == pytest.approx(df1)
+    x = np.arange(6.0)
+    exact = statistics.tost_paired(x + 0.25, x, margin=0.3)  # zero spread: decided without a t
+    assert exact.equivalent and exact.p == 0.0 and exact.ci == (0.25, 0.25)
+
+
+def test_wilcoxon_and_holm_equal_scipy_and_statsmodels():
+    from statsmodels.stats.multitest import multipletests
+
+    d = np.array([0.0, 0.1, 0.1, -0.2, 0.3, 0.3, 0.3, 2.5, -0.1, 0.0, 3.1, 0.2])  # skewed, ties and zeros
+    r = statistics.paired_comparison(d, np.zeros_like(d))
+    w = st.wilcoxon(d)
+    assert r.test == "wilcoxon" and (r.statistic, r.p) == (float(w.statistic), float(w.pvalue))
+    # Z of W+ with the tie correction, by hand: the formula the scipy call replaced
+    nz = d[d != 0]
+    ranks = st.rankdata(np.abs(nz))
+    _, counts = np.unique(np.abs(nz), return_counts=True)
+    n = nz.size
+    var = n * (n + 1) * (2 * n + 1) / 24 - (counts**3 - counts).sum() / 48
+    assert r.z == pytest.approx((ranks[nz > 0].sum() - n * (n + 1) / 4) / math.sqrt(var), rel=1e-12)
+    assert r.z == pytest.approx(st.wilcoxon(nz, method="approx", alternative="greater").zstatistic, rel=1e-12)
+    s = np.column_stack([_A, _B, _B + 0.05, _A + 0.4])
+    out = statistics.pairwise_paired(s, p_adjust="holm")
+    p = np.array([c["result"].p for c in out])
+    assert [c["p_adj"] for c in out] == pytest.approx(multipletests(p, method="holm")[1], rel=1e-12)
+
+
+def test_power_and_sample_size_equal_statsmodels():
+    from statsmodels.stats.power import TTestIndPower, TTestPower
+
+    for d, n in ((0.5, 34), (0.3, 12), (1.2, 5)):
+        assert statistics.power_t_test(d, n) == TTestPower().power(d, n, 0.05)
+        assert statistics.power_t_test(-d, n, design="two_sample") == TTestIndPower().power(d, n, 0.05)
+        # the noncentral t by hand (the formula the statsmodels call replaced)
+        tc = st.t.ppf(0.975, n - 1)
+        assert statistics.power_t_test(d, n) == pytest.approx(
+            st.nct.sf(tc, n - 1, d * math.sqrt(n)) + st.nct.cdf(-tc, n - 1, d * math.sqrt(n)), rel=1e-12)
+    for d in (0.05, 0.2, 0.5, 0.8, 2.0):
+        for design, model in (("paired", TTestPower()), ("two_sample", TTestIndPower())):
+            n = statistics.required_sample_size(d, design=design)
+            assert n == max(2, math.ceil(model.solve_power(effect_size=d, alpha=0.05, power=0.8) - 1e-9))
+            assert statistics.power_t_test(d, n, design=design) >= 0.8
+            assert n == 2 or statistics.power_t_test(d, n - 1, design=design) < 0.8
+    assert statistics.required_sample_size(1e-4) is None and statistics.required_sample_size(float("inf")) is None
+
+
+def test_bootstrap_equals_scipy_and_the_percentile_formula():
+    x = np.random.default_rng(8).normal(0.0, 1.0, 30)
+    c = statistics.bootstrap_ci(x, np.median, 400, np.random.default_rng(9), level=0.9)
+    ref = st.bootstrap((x,), np.median, n_resamples=400, method="percentile", confidence_level=0.9,
+                       random_state=np.random.default_rng(9)).confidence_interval
+    idx = np.random.default_rng(9).integers(0, x.size, size=(400, x.size))  # the resampling scipy does
+    lo, hi = np.quantile(np.median(x[idx], axis=-1), [0.05, 0.95])
+    assert (c.lo, c.hi) == (ref.low, ref.high) and (c.lo, c.hi) == pytest.approx((lo, hi), rel=1e-12)
+    with pytest.raises(statistics.StatisticsError, match="at least 2"):
+        statistics.bootstrap_ci(x[:1], np.mean, 10, np.random.default_rng(0))
+
 # ----------------------------------------------------------------------------- targets
 
 

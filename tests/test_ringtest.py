@@ -13,6 +13,7 @@ from helpers import SyntheticEye
 
 from neuroant import ringtest as rt
 from neuroant.analysis.report import to_jsonable
+from neuroant.analysis.statistics import StatisticsError
 from neuroant.brain import MushroomBody
 from neuroant.config import ModelConfig
 from neuroant.sim import random as rng
@@ -154,7 +155,7 @@ def test_required_sample_size_matches_textbook_values():
     assert rt.required_sample_size(0.0) is None
     p = rt.power_t_test(0.5, 64, design="two_sample")
     assert 0.80 <= p < 0.81 and rt.power_t_test(0.5, 63, design="two_sample") < 0.80
-    with pytest.raises(rt.RingTestError, match="design"):
+    with pytest.raises(StatisticsError, match="design"):
         rt.power_t_test(0.5, 10, design="anova")
 
 

@@ -1,10 +1,15 @@
-"""Statistics for the paper's comparisons (MODEL.md section 7) and for equivalence tests.
+"""Statistics for the paper's comparisons (MODEL.md section 7), equivalence tests and power.
+
+The tests themselves are scipy's and statsmodels'; this module chooses between them, handles
+the degenerate cases the libraries do not (NaN pairs, zero spread) and returns typed results.
 
 - :func:`paired_comparison`: Shapiro-Wilk on the paired differences, then a paired t-test with
   Cohen's d_z, or a Wilcoxon signed-rank test with r = Z / sqrt(N).
 - :func:`pairwise_paired`: the same between every pair (or chosen pairs) of k conditions.
 - :func:`tost_paired`, :func:`tost_independent`: two one-sided tests against +/- margin.
 - :func:`bootstrap_ci`: percentile bootstrap with an explicit ``numpy.random.Generator``.
+- :func:`power_t_test`, :func:`required_sample_size`: power and sample size of a two-sided t-test.
+- :func:`equivalence_rows`, :func:`prediction_row`: a two-model comparison's table rows.
 """
 
 from __future__ import annotations
@@ -12,9 +17,14 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
+import math
+
 import numpy as np
 import torch
 from scipy import stats as _st
+from statsmodels.stats import weightstats as _ws
+from statsmodels.stats.multitest import multipletests
+from statsmodels.stats.power import TTestIndPower, TTestPower
 
 from neuroant.errors import NeuroantError
 
@@ -69,15 +79,12 @@ def stars(p: float, alpha: float = 0.05) -> str:
 
 
 def _wilcoxon_z(d: np.ndarray) -> float:
-    """Normal-approximation Z of the signed-rank statistic W+ (zeros dropped, tie-corrected)."""
-    d = d[d != 0]
-    n = d.shape[0]
-    ranks = _st.rankdata(np.abs(d))
-    w_plus = ranks[d > 0].sum()
-    mean = n * (n + 1) / 4.0
-    _, counts = np.unique(np.abs(d), return_counts=True)
-    var = n * (n + 1) * (2 * n + 1) / 24.0 - (counts**3 - counts).sum() / 48.0
-    return float((w_plus - mean) / np.sqrt(var)) if var > 0 else float("nan")
+    """Normal-approximation Z of the signed-rank statistic W+ (zeros dropped, tie-corrected).
+
+    scipy's one-sided ('greater') approximation standardises W+ itself, so Z keeps the sign of
+    the difference (the two-sided Z is of min(W+, W-) and always <= 0).
+    """
+    return float(_st.wilcoxon(d, method="approx", alternative="greater").zstatistic)
 
 
 def paired_comparison(a, b, alpha: float = 0.05) -> PairedResult:
@@ -155,14 +162,9 @@ def pairwise_paired(
     res = [paired_comparison(s[:, i], s[:, j], alpha) for i, j in pairs]
     p = np.array([r.p for r in res])
     p_adj = p.copy()
-    if p_adjust == "holm":
-        fin = np.flatnonzero(np.isfinite(p))
-        order = fin[np.argsort(p[fin])]
-        m = order.shape[0]
-        running = 0.0
-        for rank, idx in enumerate(order):
-            running = max(running, min(1.0, (m - rank) * p[idx]))
-            p_adj[idx] = running
+    fin = np.isfinite(p)  # untested pairs (p NaN) are left out of the family
+    if p_adjust == "holm" and fin.any():
+        p_adj[fin] = multipletests(p[fin], method="holm")[1]
     out = []
     for (i, j), r, pa in zip(pairs, res, p_adj):
         out.append({"i": i, "j": j, "label_i": labels[i], "label_j": labels[j], "result": r,
@@ -195,17 +197,20 @@ class TostResult:
         return dict(self.__dict__)
 
 
-def _tost(diff: float, se: float, df: float, margin: float, alpha: float, n: tuple[int, ...]) -> TostResult:
-    if se == 0:  # no spread: the difference is known exactly
-        inside = abs(diff) < margin
-        p_lo = 0.0 if diff > -margin else 1.0
-        p_hi = 0.0 if diff < margin else 1.0
-        return TostResult(diff, 0.0, df, (diff, diff), p_lo, p_hi, max(p_lo, p_hi), inside, margin, alpha, n)
-    p_lo = float(_st.t.sf((diff + margin) / se, df))  # H0: diff <= -margin
-    p_hi = float(_st.t.cdf((diff - margin) / se, df))  # H0: diff >= +margin
-    q = float(_st.t.ppf(1 - alpha, df))
-    p = max(p_lo, p_hi)
-    return TostResult(diff, se, df, (diff - q * se, diff + q * se), p_lo, p_hi, p, bool(p < alpha), margin, alpha, n)
+def _tost_exact(diff: float, df: float, margin: float, alpha: float, n: tuple[int, ...]) -> TostResult:
+    """No spread: the difference is known exactly (the library's t would be 0/0 or infinite)."""
+    p_lo = 0.0 if diff > -margin else 1.0
+    p_hi = 0.0 if diff < margin else 1.0
+    return TostResult(diff, 0.0, df, (diff, diff), p_lo, p_hi, max(p_lo, p_hi), abs(diff) < margin, margin, alpha, n)
+
+
+def _tost(diff: float, se: float, df: float, margin: float, alpha: float, n: tuple[int, ...], tests: tuple,
+          ci: tuple[float, float]) -> TostResult:
+    """``tests``: statsmodels' ``(p, (t, p_lower, df), (t, p_upper, df))``; ``ci``: the (1 - 2 alpha) interval."""
+    p, (_, p_lo, _), (_, p_hi, _) = tests
+    p = float(p)
+    return TostResult(diff, se, df, (float(ci[0]), float(ci[1])), float(p_lo), float(p_hi), p, bool(p < alpha),
+                      margin, alpha, n)
 
 
 def _check_margin(margin: float, alpha: float) -> None:
@@ -216,7 +221,7 @@ def _check_margin(margin: float, alpha: float) -> None:
 
 
 def tost_paired(a, b, margin: float, alpha: float = 0.05) -> TostResult:
-    """TOST for paired samples: is |mean(a - b)| < ``margin``? (t on the differences, df n - 1)."""
+    """TOST for paired samples: is |mean(a - b)| < ``margin``? (statsmodels' ``ttost_paired``, df n - 1)."""
     _check_margin(margin, alpha)
     x, y = _vec(a, "a"), _vec(b, "b")
     if x.shape != y.shape:
@@ -227,11 +232,16 @@ def tost_paired(a, b, margin: float, alpha: float = 0.05) -> TostResult:
     n = d.shape[0]
     if n < 2:
         raise StatisticsError(f"a, b: need at least 2 pairs, got {n}")
-    return _tost(float(d.mean()), float(d.std(ddof=1) / np.sqrt(n)), float(n - 1), float(margin), alpha, (n,))
+    margin = float(margin)
+    diff, se = float(d.mean()), float(d.std(ddof=1) / np.sqrt(n))
+    if se == 0:
+        return _tost_exact(diff, float(n - 1), margin, alpha, (n,))
+    return _tost(diff, se, float(n - 1), margin, alpha, (n,), _ws.ttost_paired(x, y, -margin, margin),
+                 _ws.DescrStatsW(d).tconfint_mean(alpha=2 * alpha))
 
 
 def tost_independent(a, b, margin: float, alpha: float = 0.05, equal_var: bool = False) -> TostResult:
-    """TOST for independent samples: is |mean(a) - mean(b)| < ``margin``?
+    """TOST for independent samples: is |mean(a) - mean(b)| < ``margin``? (statsmodels' ``ttost_ind``).
 
     Welch's standard error and Welch-Satterthwaite df by default; pooled with ``equal_var``.
     """
@@ -242,15 +252,14 @@ def tost_independent(a, b, margin: float, alpha: float = 0.05, equal_var: bool =
     na, nb = x.shape[0], y.shape[0]
     if na < 2 or nb < 2:
         raise StatisticsError(f"a, b: need at least 2 values each, got {na} and {nb}")
-    va, vb = x.var(ddof=1), y.var(ddof=1)
-    if equal_var:
-        sp2 = ((na - 1) * va + (nb - 1) * vb) / (na + nb - 2)
-        se, df = np.sqrt(sp2 * (1 / na + 1 / nb)), na + nb - 2.0
-    else:
-        qa, qb = va / na, vb / nb
-        se = np.sqrt(qa + qb)
-        df = (qa + qb) ** 2 / (qa**2 / (na - 1) + qb**2 / (nb - 1)) if se > 0 else na + nb - 2.0
-    return _tost(float(x.mean() - y.mean()), float(se), float(df), float(margin), alpha, (na, nb))
+    margin, usevar = float(margin), "pooled" if equal_var else "unequal"
+    diff = float(x.mean() - y.mean())
+    if x.var(ddof=1) == 0 and y.var(ddof=1) == 0:
+        return _tost_exact(diff, na + nb - 2.0, margin, alpha, (na, nb))
+    cm = _ws.CompareMeans.from_data(x, y)
+    se, df = (cm.std_meandiff_pooledvar, na + nb - 2.0) if equal_var else (cm.std_meandiff_separatevar, cm.dof_satt())
+    return _tost(diff, float(se), float(df), margin, alpha, (na, nb),
+                 _ws.ttost_ind(x, y, -margin, margin, usevar=usevar), cm.tconfint_diff(alpha=2 * alpha, usevar=usevar))
 
 
 @dataclass(frozen=True)
@@ -267,23 +276,140 @@ class BootstrapCI:
 def bootstrap_ci(
     x, stat: Callable[..., np.ndarray], n: int, generator: np.random.Generator, level: float = 0.95
 ) -> BootstrapCI:
-    """Percentile bootstrap confidence interval of ``stat`` over ``n`` resamples of ``x``.
+    """Percentile bootstrap confidence interval of ``stat`` over ``n`` resamples of ``x`` (scipy's ``bootstrap``).
 
     ``stat`` must reduce along an ``axis`` keyword (``np.mean``, ``np.median``, ...): it is
-    called once on the ``(n, len(x))`` array of resamples with ``axis=-1``.
+    called on the ``(n, len(x))`` array of resamples with ``axis=-1``.
     """
     if not isinstance(generator, np.random.Generator):
         raise StatisticsError(f"generator: expected a numpy.random.Generator, got {type(generator).__name__}")
     v = _vec(x, "x")
-    if v.shape[0] < 1 or np.isnan(v).any():
-        raise StatisticsError("x: expected a non-empty sample without NaN")
+    if v.shape[0] < 2 or np.isnan(v).any():
+        raise StatisticsError(f"x: expected at least 2 values without NaN, got {v.shape[0]}")
     if not isinstance(n, int) or n < 1:
         raise StatisticsError(f"n: expected an int >= 1, got {n!r}")
     if not 0 < level < 1:
         raise StatisticsError(f"level: expected 0 < level < 1, got {level}")
-    idx = generator.integers(0, v.shape[0], size=(n, v.shape[0]))
-    boot = np.asarray(stat(v[idx], axis=-1), dtype=np.float64)
-    if boot.shape != (n,):
-        raise StatisticsError(f"stat: expected {n} values from the resamples, got shape {boot.shape}")
-    lo, hi = np.quantile(boot, [(1 - level) / 2, (1 + level) / 2])
-    return BootstrapCI(float(np.asarray(stat(v, axis=-1))), float(lo), float(hi), level, n)
+    try:  # random_state (not rng) so that scipy < 1.15 works too
+        res = _st.bootstrap((v,), stat, n_resamples=n, vectorized=True, axis=-1, confidence_level=level,
+                            method="percentile", random_state=generator)
+    except ValueError as e:
+        raise StatisticsError(f"stat: {e}") from e
+    ci = res.confidence_interval
+    return BootstrapCI(float(np.asarray(stat(v, axis=-1))), float(ci.low), float(ci.high), level, n)
+
+
+# ============================================================================================
+# Power and sample size of a two-sided t-test (statsmodels' noncentral-t power)
+# ============================================================================================
+
+_POWER = {"paired": TTestPower, "two_sample": TTestIndPower}
+
+
+def _power_model(design: str):
+    if design not in _POWER:
+        raise StatisticsError(f"design must be 'paired' or 'two_sample', got {design!r}")
+    return _POWER[design]()
+
+
+def power_t_test(effect_size: float, n: int, alpha: float = 0.05, design: str = "paired") -> float:
+    """Power of a two-sided t-test at standardised effect ``effect_size``.
+
+    ``design='paired'`` (or a one-sample test): ``n`` subjects, df ``n - 1``, noncentrality
+    ``d sqrt(n)`` (``TTestPower``); ``'two_sample'``: ``n`` per group, df ``2n - 2``, noncentrality
+    ``d sqrt(n / 2)`` (``TTestIndPower``, equal groups).
+    """
+    model = _power_model(design)
+    if n < 2:
+        raise StatisticsError(f"n must be >= 2, got {n}")
+    return float(model.power(abs(float(effect_size)), n, alpha, alternative="two-sided"))
+
+
+def required_sample_size(effect_size: float, alpha: float = 0.05, power: float = 0.8, design: str = "paired",
+                         n_max: int = 1_000_000) -> int | None:
+    """Smallest ``n`` (subjects, or per group for ``'two_sample'``) reaching ``power``; None if above ``n_max``."""
+    model = _power_model(design)
+    if not 0 < power < 1 or not 0 < alpha < 1:
+        raise StatisticsError(f"power and alpha must lie in (0, 1), got {power}, {alpha}")
+    d = abs(float(effect_size))
+    if not math.isfinite(d) or d == 0:
+        return None
+    if power_t_test(d, 2, alpha, design) >= power:
+        return 2
+    if power_t_test(d, n_max, alpha, design) < power:
+        return None
+    # statsmodels solves for a real n to a tolerance; step to the smallest integer reaching the power
+    n = min(max(math.ceil(model.solve_power(effect_size=d, alpha=alpha, power=power)), 2), n_max)
+    while n > 2 and power_t_test(d, n - 1, alpha, design) >= power:
+        n -= 1
+    while power_t_test(d, n, alpha, design) < power:
+        n += 1
+    return n
+
+
+# ============================================================================================
+# Table rows comparing a reference model with an alternative on the same agents
+# ============================================================================================
+
+
+def equivalence_rows(a: np.ndarray, b: np.ndarray, margin_fraction: float, alpha: float = 0.05,
+                     labels: tuple[str, str] = ("vector", "ring")) -> dict:
+    """Paired TOST of ``b`` (``labels[1]``) against ``a`` (``labels[0]``), margin = ``margin_fraction`` x |mean(a)|.
+
+    Returns the means, the difference b - a and its (1 - 2 alpha) CI, both absolute and as a
+    fraction of a's mean, the TOST p and verdict, and a plain paired test
+    (:func:`paired_comparison`) of any difference at all.
+    """
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    ref = float(np.mean(a))
+    out = {f"{labels[0]}_mean": ref, f"{labels[1]}_mean": float(np.mean(b)), "n": int(a.size)}
+    margin = margin_fraction * abs(ref)
+    if not margin > 0:
+        return {**out, "margin": 0.0, "diff": float(np.mean(b - a)), "equivalent": None,
+                "note": f"{labels[0]} mean is 0: a relative margin is undefined"}
+    t = tost_paired(b, a, margin=margin, alpha=alpha)
+    pc = paired_comparison(b, a)
+    return {
+        **out, "margin": margin, "diff": t.diff, "ci_lo": t.ci[0], "ci_hi": t.ci[1],
+        "diff_rel": t.diff / abs(ref), "ci_lo_rel": t.ci[0] / abs(ref), "ci_hi_rel": t.ci[1] / abs(ref),
+        "tost_p": t.p, "equivalent": bool(t.equivalent), "difference_test": pc.test, "difference_p": pc.p,
+        "note": "",
+    }  # fmt: skip
+
+
+def _sd_pooled(x: np.ndarray, y: np.ndarray) -> float:
+    """Root of the mean of two equal-sized samples' variances (ddof 1): Cohen's pooled s.d."""
+    return float(math.sqrt((np.var(x, ddof=1) + np.var(y, ddof=1)) / 2)) if x.size > 1 else float("nan")
+
+
+def _standardised(diff: float, sd: float) -> float:
+    return diff / sd if sd > 0 else (0.0 if diff == 0 else float("inf"))
+
+
+def prediction_row(control: dict[str, np.ndarray], treated: dict[str, np.ndarray], alpha: float = 0.05,
+                   power: float = 0.8, labels: tuple[str, str] = ("vector", "ring")) -> dict:
+    """Effect of a manipulation under two models and what an experiment needs to tell them apart.
+
+    ``control``/``treated`` map the model (``labels``: reference, alternative) -> per-agent values
+    (same agents). The manipulation's effect per agent is ``treated - control``. ``d_paired`` =
+    difference of the two models' mean effects over the pooled s.d. of the effects (an experiment
+    measuring each ant's effect, compared with the two predictions); ``d_two_sample`` = difference
+    of the treated means over their pooled s.d. Sample sizes for power ``power`` at two-sided
+    ``alpha``; None = not reachable (no difference, or above a million).
+    """
+    r, a = labels
+    eff = {f: np.asarray(treated[f], float) - np.asarray(control[f], float) for f in labels}
+    delta = float(eff[a].mean() - eff[r].mean())
+    d_paired = _standardised(delta, _sd_pooled(eff[a], eff[r]))
+    diff_tr = float(np.mean(treated[a]) - np.mean(treated[r]))
+    d_two = _standardised(diff_tr, _sd_pooled(np.asarray(treated[a], float), np.asarray(treated[r], float)))
+    same_agents = paired_comparison(eff[a], eff[r])
+    return {
+        f"effect_{r}": float(eff[r].mean()), f"effect_{a}": float(eff[a].mean()),
+        f"effect_{r}_p": paired_comparison(treated[r], control[r]).p,
+        f"effect_{a}_p": paired_comparison(treated[a], control[a]).p,
+        f"treated_{r}": float(np.mean(treated[r])), f"treated_{a}": float(np.mean(treated[a])),
+        "delta": delta, "d_paired": d_paired, "n_paired": required_sample_size(d_paired, alpha, power, "paired"),
+        "d_two_sample": d_two, "n_two_sample_per_group": required_sample_size(d_two, alpha, power, "two_sample"),
+        "model_difference_p": same_agents.p, "model_difference_test": same_agents.test, "n_agents": int(eff[a].size),
+    }  # fmt: skip

@@ -1,0 +1,55 @@
+"""Paper-style PNG figures, one module per figure family, one look (:mod:`.style`).
+
+- :mod:`.walks`  -- trajectories, distance over steps, measures against biology, MBON traces and maps.
+- :mod:`.homing` -- homing runs, success per release point and per stage.
+- :mod:`.cues`   -- cue weights within and across walks, two groups compared.
+- :mod:`.ring`   -- the ring test's static sweep, step agreement, equivalence, trajectories,
+  homing and predictions.
+- :mod:`.style`  -- fonts, the colour-blind-safe palette, the figure and save helpers.
+
+Every function draws on its own figure, saves atomically and returns the saved path; the
+output is deterministic (no random jitter, no timestamps in the PNG). The public functions and
+constants are re-exported here: ``from neuroant.analysis import figures as fig; fig.plot_trajectories(...)``.
+"""
+
+from neuroant.analysis.figures.cues import (
+    plot_cue_weights_across_walks,
+    plot_cue_weights_within_walk,
+    plot_vision_comparison,
+)
+from neuroant.analysis.figures.homing import plot_homing_trajectories, plot_success_by_stage, plot_success_grid
+from neuroant.analysis.figures.ring import (
+    plot_equivalence,
+    plot_homing,
+    plot_paired_trajectories,
+    plot_predictions,
+    plot_static_sweep,
+    plot_step_agreement,
+)
+from neuroant.analysis.figures.style import (
+    CUE_COLORS,
+    CUE_COLUMNS,
+    CUE_NAMES,
+    DPI,
+    FUSION_COLORS,
+    GROUP_COLORS,
+    OKABE_ITO,
+    WALK_COLORS,
+)
+from neuroant.analysis.figures.walks import (
+    MBON_LABEL,
+    plot_distance_over_steps,
+    plot_mbon_heatmaps,
+    plot_mbon_traces,
+    plot_measures_vs_targets,
+    plot_trajectories,
+)
+
+__all__ = [
+    "CUE_COLORS", "CUE_COLUMNS", "CUE_NAMES", "DPI", "FUSION_COLORS", "GROUP_COLORS", "MBON_LABEL", "OKABE_ITO",
+    "WALK_COLORS",
+    "plot_cue_weights_across_walks", "plot_cue_weights_within_walk", "plot_distance_over_steps", "plot_equivalence",
+    "plot_homing", "plot_homing_trajectories", "plot_mbon_heatmaps", "plot_mbon_traces", "plot_measures_vs_targets",
+    "plot_paired_trajectories", "plot_predictions", "plot_static_sweep", "plot_step_agreement",
+    "plot_success_by_stage", "plot_success_grid", "plot_trajectories", "plot_vision_comparison",
+]  # fmt: skip

@@ -1,0 +1,97 @@
+"""Figures of the cue weights: within a walk, across walks, and two groups compared."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+from matplotlib.patches import Patch
+
+from neuroant.analysis import measures as _m
+from neuroant.analysis.figures._draw import boxes
+from neuroant.analysis.figures.style import CUE_COLORS, CUE_COLUMNS, CUE_NAMES, GROUP_COLORS, figure, save, styled, walk_label
+from neuroant.analysis.measures import MeasureError
+from neuroant.sim.records import WalkRecord
+
+
+def _stacked(ax, x: np.ndarray, w: np.ndarray, width: float) -> None:
+    bottom = np.zeros(x.shape[0])
+    for c in range(3):
+        v = np.nan_to_num(w[:, c])
+        ax.bar(x, v, width=width, bottom=bottom, color=CUE_COLORS[c], label=CUE_NAMES[c], edgecolor="white",
+               linewidth=0.4)
+        bottom += v
+
+
+def _stack_legend(ax) -> None:
+    h, lab = ax.get_legend_handles_labels()  # top of the stack first
+    ax.legend(h[::-1], lab[::-1], frameon=False, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+
+
+@styled
+def plot_cue_weights_within_walk(record: WalkRecord, path: str | Path, n_bins: int = 10, title: str = "LW2") -> Path:
+    """Normalised cue weights (mean over agents) stacked per normalised-step bin of one walk."""
+    cw = _m.cue_weights_by_bin(record.weights, record.active, n_bins)
+    centres = (cw.edges[:-1] + cw.edges[1:]) / 2
+    fig = figure(3.6, 2.4)
+    ax = fig.subplots()
+    _stacked(ax, centres, cw.mean_by_bin, width=0.9 / n_bins)
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1)
+    ax.set_xlabel("normalised step")
+    ax.set_ylabel("normalised cue weight")
+    ax.set_title(title)
+    _stack_legend(ax)
+    return save(fig, path)
+
+
+@styled
+def plot_cue_weights_across_walks(rows: Sequence[dict], path: str | Path,
+                                  walk_labels: Sequence[str] | None = None) -> Path:
+    """Mean normalised cue weights per walk (mean over agents of each walk's mean), stacked."""
+    walks = sorted({int(r["walk"]) for r in rows})
+    if not walks:
+        raise MeasureError("rows: empty")
+    w = np.array([[np.nanmean(_m.column(rows, c, wk).astype(float)) for c in CUE_COLUMNS] for wk in walks])
+    fig = figure(3.4, 2.4)
+    ax = fig.subplots()
+    x = np.arange(len(walks), dtype=float)
+    _stacked(ax, x, w, width=0.6)
+    ax.set_xticks(x, [walk_label(walk_labels, wk - 1) for wk in walks])
+    ax.set_ylim(0, 1)
+    ax.set_ylabel("normalised cue weight")
+    _stack_legend(ax)
+    return save(fig, path)
+
+
+@styled
+def plot_vision_comparison(rows_a: Sequence[dict], rows_b: Sequence[dict], path: str | Path,
+                           labels: tuple[str, str] = ("normal", "reduced vision"),
+                           walk_labels: Sequence[str] | None = None) -> Path:
+    """Two groups side by side: tortuosity and scans per walk, and cue weights (all walks pooled)."""
+    walks = sorted({int(r["walk"]) for r in rows_a} | {int(r["walk"]) for r in rows_b})
+    if not walks:
+        raise MeasureError("rows_a, rows_b: empty")
+    fig = figure(7.2, 2.6)
+    axes = fig.subplots(1, 3)
+    x = np.arange(len(walks), dtype=float)
+    for ax, key, ylabel in ((axes[0], "tortuosity_rad", "tortuosity (rad / step)"),
+                            (axes[1], "n_scans", "pirouettes per walk")):
+        for g, rows in enumerate((rows_a, rows_b)):
+            boxes(ax, [_m.column(rows, key, wk).astype(float) for wk in walks], x + (g - 0.5) * 0.38,
+                   GROUP_COLORS[g], width=0.32)
+        ax.set_xticks(x, [walk_label(walk_labels, wk - 1) for wk in walks])
+        ax.set_ylabel(ylabel)
+        ax.set_xlim(-0.6, len(walks) - 0.4)
+    xc = np.arange(3, dtype=float)
+    for g, rows in enumerate((rows_a, rows_b)):
+        boxes(axes[2], [_m.column(rows, c).astype(float) for c in CUE_COLUMNS], xc + (g - 0.5) * 0.38,
+               GROUP_COLORS[g], width=0.32)
+    axes[2].set_xticks(xc, [n.split(" ")[0] for n in CUE_NAMES])
+    axes[2].set_ylabel("mean normalised cue weight")
+    axes[2].set_ylim(0, 1)
+    axes[2].set_xlim(-0.6, 2.6)
+    fig.legend(handles=[Patch(color=GROUP_COLORS[g], alpha=0.5, label=labels[g]) for g in range(2)],
+               loc="outside lower center", ncols=2, frameon=False)
+    return save(fig, path)
