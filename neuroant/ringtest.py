@@ -29,6 +29,10 @@ shifted by the offset L to give the Learning Vector. The report has four parts:
    (power 0.8 at two-sided alpha 0.05; paired design: each ant its own control; two-sample
    design: treated ants compared between groups), from the noncentral t distribution.
 
+The analyses are :mod:`neuroant.analysis.agreement`'s and :mod:`neuroant.analysis.statistics`'s,
+the figures :mod:`neuroant.analysis.figures.ring`'s, the report :mod:`neuroant.analysis.ring_report`'s;
+this module runs the experiment: configs, stages, analysis of the stored stages, CLI.
+
 The run is resumable stage by stage (``--resume``, :class:`neuroant.reproduce.StageStore`) and
 writes ``figures/*.png``, ``ringtest.json``, ``equivalence.csv`` and ``report.md`` atomically.
 """
@@ -51,7 +55,18 @@ import torch
 
 from neuroant import __version__
 from neuroant.analysis import measures as ms
-from neuroant.analysis.agreement import resultant_ratio, step_disagreement_deg  # noqa: F401 (re-exported)
+from neuroant.analysis.agreement import (  # noqa: F401 (re-exported: the ring test's analyses)
+    HOMING_BANDS,
+    STATIC_RATIOS,
+    WALK_MEASURES,
+    behavioural_equivalence,
+    homing_table,
+    replay_check,
+    resultant_ratio,
+    static_sweep,
+    step_agreement,
+    step_disagreement_deg,
+)
 from neuroant.analysis.figures import (
     plot_equivalence,
     plot_homing,
@@ -61,17 +76,17 @@ from neuroant.analysis.figures import (
     plot_step_agreement,
 )
 from neuroant.analysis.measures import downwind_lean_m, inward_index  # noqa: F401 (re-exported)
-from neuroant.analysis.report import Markdown, atomic_write_json, file_digest, write_csv
+from neuroant.analysis.report import atomic_write_json, file_digest, write_csv
+from neuroant.analysis.ring_report import fmt, verdict, write_report
 from neuroant.analysis.statistics import (  # noqa: F401 (power_t_test, required_sample_size: re-exported)
     equivalence_rows,
     power_t_test,
     prediction_row,
     required_sample_size,
 )
-from neuroant.bench.ring import conflict_table, shift_errors
-from neuroant.brain import MushroomBody, RingAttractor
-from neuroant.brain.central_complex import wrap_angle
-from neuroant.config import ModelConfig, RingAttractorConfig
+from neuroant.brain import MushroomBody
+from neuroant.brain.central_complex import wrap_angle  # noqa: F401 (re-exported)
+from neuroant.config import ModelConfig
 from neuroant.errors import NeuroantError
 from neuroant.presets import load_preset
 from neuroant.reproduce import QUICK_OVERRIDES, StageStore
@@ -95,9 +110,6 @@ QUICK_OVERRIDES_RINGTEST: dict[str, dict[str, Any]] = {
 QUICK_AGENTS = 3
 DEFAULT_ROTATIONS_DEG = (90.0, 135.0)
 QUICK_ROTATIONS_DEG = (90.0,)
-STATIC_RATIOS = (1.0, 1.5, 2.0, 3.0, 4.0, 8.0)
-WALK_MEASURES = ("max_distance_m", "area_m2", "tortuosity_rad", "n_scans", "alpha_odour", "beta_pi", "gamma_vision")
-HOMING_BANDS = ("all", "near", "far")
 
 
 class RingTestError(NeuroantError, ValueError):
@@ -114,128 +126,12 @@ def fusion_configs(base: ModelConfig) -> dict[str, ModelConfig]:
     return {name: base.replace(learning_vector={"fusion": fusion}) for name, fusion in FUSIONS.items()}
 
 
-# ============================================================================================
-# 1. Static agreement
-# ============================================================================================
-
-
-def static_sweep(ring_config: RingAttractorConfig | None = None, ratios: Sequence[float] = STATIC_RATIOS,
-                 step_deg: float = 5.0) -> dict:
-    """Two-cue conflict sweep of the ring against the vector sum.
-
-    Returns ``rows`` (:func:`neuroant.bench.ring.conflict_table`'s rows plus ``attraction`` =
-    ring angle / vector-sum angle, 1 = vector sum, 0 = the stronger cue alone, and ``halfway``:
-    attraction below 1/2 with an error beyond the ring's sampling tolerance), ``summary`` (per
-    ratio: the largest |error| at conflicts <= 90 deg and overall, the first conflict flagged by
-    the bench's rule, ``wta_from_deg``, and the first flagged ``halfway``, ``halfway_from_deg``),
-    ``wta_threshold_deg`` (the smallest halfway onset over the ratios: from there on, for some
-    ratio, the bump sits nearer the stronger cue than the vector sum; None if never),
-    ``wta_threshold_bench_rule_deg``, ``shift_errors`` (the offset mechanism: max
-    |theta(L) - (theta_H + L)| in deg for L = 0..180 deg) and ``sampling_tolerance_deg`` (their max).
-
-    The bench's rule (error > 15 deg, or the ring within 10 deg of the stronger cue while the
-    vector sum is not) flags small angles at high ratios, where both lie within 10 deg of the
-    stronger cue, by a hair; the halfway rule is relative to the vector sum and so does not.
-    """
-    if not ratios or any(not r >= 1.0 for r in ratios):
-        raise RingTestError(f"ratios must be a non-empty list of numbers >= 1, got {list(ratios)}")
-    ring = RingAttractor(ring_config).double()
-    rows = conflict_table(ring, ratios=tuple(float(r) for r in ratios), step_deg=step_deg)
-    for r in rows:
-        ok = r["defined"] and abs(r["vs_deg"]) > 1e-6
-        r["attraction"] = r["ring_deg"] / r["vs_deg"] if ok else None
-    shifts = [{"offset_deg": L, "max_error_deg": e} for L, e in shift_errors(ring)]
-    tol = max(e["max_error_deg"] for e in shifts)  # the ring's own sampling error (2 pi / N)
-    for r in rows:
-        r["halfway"] = bool(r["attraction"] is not None and r["attraction"] < 0.5 and abs(r["error_deg"]) > tol)
-    summary = []
-    for ratio in ratios:
-        sub = [r for r in rows if r["ratio"] == float(ratio) and r["defined"]]
-        wta = next((r["conflict_deg"] for r in sub if r["wta"]), None)
-        half = next((r["conflict_deg"] for r in sub if r["halfway"]), None)
-        summary.append({
-            "ratio": float(ratio),
-            "max_abs_error_deg_upto_90": max(abs(r["error_deg"]) for r in sub if r["conflict_deg"] <= 90.0),
-            "max_abs_error_deg": max(abs(r["error_deg"]) for r in sub),
-            "wta_from_deg": wta,
-            "halfway_from_deg": half,
-        })  # fmt: skip
-    onsets = [s["halfway_from_deg"] for s in summary if s["halfway_from_deg"] is not None]
-    bench = [s["wta_from_deg"] for s in summary if s["wta_from_deg"] is not None]
-    return {
-        "rows": rows,
-        "summary": summary,
-        "wta_threshold_deg": min(onsets) if onsets else None,
-        "wta_threshold_bench_rule_deg": min(bench) if bench else None,
-        "sampling_tolerance_deg": tol,
-        "shift_errors": shifts,
-        "step_deg": step_deg,
-    }
-
-
-# ============================================================================================
-# Walks: continuing a population in another eye
-# ============================================================================================
-
-
 def _bar(progress: bool, desc: str, unit: str, total: int | None = None):
     if not progress:
         return None
     from tqdm.auto import tqdm
 
     return tqdm(total=total, unit=unit, desc=desc, leave=False)
-
-
-def replay_check(replay: StepReplay, record: WalkRecord, own: str) -> dict:
-    """Largest absolute differences between the replay and the record (0 = bit for bit).
-
-    ``own`` (the fusion the record was walked with) is passed through for the report.
-    """
-    act = record.active[1:] & (record.step_kind[1:] >= 0)
-
-    def worst(a: torch.Tensor, b: torch.Tensor) -> float:
-        return float((a[1:] - b[1:]).abs()[act].max()) if bool(act.any()) else 0.0
-
-    return {"r_mbon": worst(replay.r_mbon, record.r_mbon), "weights_norm": worst(replay.weights_norm, record.weights),
-            "offset_rad": worst(replay.offset_rad, record.offset_rad), "fusion": own}
-
-
-def _percentiles(x: np.ndarray) -> dict:
-    if x.size == 0:
-        return {"n_steps": 0}
-    q = np.percentile(x, [50, 90, 99])
-    return {"n_steps": int(x.size), "median_deg": float(q[0]), "p90_deg": float(q[1]), "p99_deg": float(q[2]),
-            "max_deg": float(x.max()), "mean_deg": float(x.mean()),
-            "frac_above_5deg": float((x > 5).mean()), "frac_above_15deg": float((x > 15).mean())}
-
-
-def step_agreement(replays: dict[str, list[StepReplay]]) -> dict:
-    """Summaries of :func:`step_disagreement_deg` per population, walk, and resultant-ratio bin.
-
-    ``replays`` maps the population (the fusion it walked with) to its walks' replays. Also the
-    steering read-out's largest deviation from the ring's Learning-Vector angle on LV steps.
-    """
-    by_walk, pooled, pooled_r = [], [], []
-    steer_max = 0.0
-    for pop, reps in replays.items():
-        for k, rep in enumerate(reps):
-            d = step_disagreement_deg(rep)
-            m = ~torch.isnan(d)
-            x = d[m].numpy()
-            by_walk.append({"population": pop, "walk": k + 1, **_percentiles(x)})
-            pooled.append(x)
-            pooled_r.append(resultant_ratio(rep)[m].numpy())
-            if bool(m.any()):
-                s = wrap_angle(rep.steer_heading_rad - rep.theta_lv_rad["ring"]).abs()[m]
-                steer_max = max(steer_max, float(torch.rad2deg(s).max()))
-    x = np.concatenate(pooled) if pooled else np.zeros(0)
-    r = np.concatenate(pooled_r) if pooled_r else np.zeros(0)
-    edges = np.array([0.0, 0.25, 0.5, 0.75, 0.9, 1.0 + 1e-9])
-    by_r = []
-    for lo, hi in zip(edges[:-1], edges[1:]):
-        sel = (r >= lo) & (r < hi)
-        by_r.append({"resultant_from": float(lo), "resultant_to": float(min(hi, 1.0)), **_percentiles(x[sel])})
-    return {"by_walk": by_walk, "all": _percentiles(x), "by_resultant": by_r, "steering_max_deviation_deg": steer_max}
 
 
 # ============================================================================================
@@ -258,39 +154,6 @@ def homing_test_fused(
     if len(stage_mbs) == 0:
         raise RingTestError("homing_test_fused needs at least one stage")
     return homing_test(stage_mbs, eye, config, keys, progress=progress, fusion=fusion)
-
-
-def _homing_table(h: HomingResult, config: ModelConfig) -> ms.HomingSuccess:
-    """Success near (up to ``homing.near_max_m``), far and all, as ``reproduce`` bands them."""
-    near = config.homing.near_max_m
-    return ms.homing_success_table(h.success, h.release_dist_m, near_m=(0.0, near), far_m=(near + 1e-9, float("inf")))
-
-
-def behavioural_equivalence(rows: dict[str, list[dict]], homing: dict[str, HomingResult] | None,
-                            config: ModelConfig, margin_fraction: float = 0.1) -> dict:
-    """TOST per measure x walk (walk table rows per fusion) and homing success per band x stage."""
-    out = []
-    walks = sorted({r["walk"] for r in rows["vector"]})
-    for m in WALK_MEASURES:
-        for w in walks:
-            a, b = ms.column(rows["vector"], m, w).astype(float), ms.column(rows["ring"], m, w).astype(float)
-            out.append({"measure": m, "walk": w, **equivalence_rows(a, b, margin_fraction)})
-    if homing is not None:
-        tables = {f: _homing_table(h, config) for f, h in homing.items()}
-        S = tables["vector"].all.shape[1]
-        for band in HOMING_BANDS:
-            for s in range(S):
-                a, b = getattr(tables["vector"], band)[:, s], getattr(tables["ring"], band)[:, s]
-                if np.isnan(a).any() or np.isnan(b).any():
-                    continue
-                out.append({"measure": f"homing_success_{band}", "walk": s + 1, **equivalence_rows(a, b, margin_fraction)})
-    verdicts = {}
-    for m in dict.fromkeys(r["measure"] for r in out):
-        sub = [r for r in out if r["measure"] == m]
-        tested = [r for r in sub if r["equivalent"] is not None]
-        verdicts[m] = {"equivalent_walks": sum(bool(r["equivalent"]) for r in tested), "tested_walks": len(tested),
-                       "walks": len(sub), "all_equivalent": bool(tested) and all(r["equivalent"] for r in tested)}
-    return {"margin_fraction": margin_fraction, "alpha": 0.05, "rows": out, "verdicts": verdicts}
 
 
 # ============================================================================================
@@ -408,7 +271,7 @@ def _analyse(setup: _Setup, store: StageStore) -> dict:
     if homing is not None:
         metrics["homing"] = {}
         for f, h in homing.items():
-            table = _homing_table(h, setup.base)
+            table = homing_table(h, setup.base)
             # mean success over agents per stage; None for a band without release points (e.g. --quick's far band)
             metrics["homing"][f] = {band: (None if np.isnan(getattr(table, band)).all()
                                            else [float(v) for v in getattr(table, band).mean(0)]) for band in HOMING_BANDS}
@@ -435,149 +298,6 @@ def _analyse(setup: _Setup, store: StageStore) -> dict:
     ring_cfg = cfgs["ring"].ring_attractor
     metrics["settings"]["steering_gain"] = ring_cfg.steering_gain
     return {"metrics": metrics, "rows": rows, "results": results, "replays": replays, "homing": homing}
-
-
-# ---------------------------------------------------------------------------------- report
-
-
-def _fmt(v, f: str = ".3g") -> str:
-    if v is None:
-        return "–"
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, float):
-        return format(v, f) if math.isfinite(v) else "∞"
-    return str(v)
-
-
-def _verdict(v: dict) -> str:
-    if v["tested_walks"] == 0:
-        return "not testable (the vector model's value is 0)"
-    if v["all_equivalent"]:
-        return "equivalent"
-    return "equivalent in some walks" if v["equivalent_walks"] else "not shown equivalent"
-
-
-def _report(setup: _Setup, m: dict, figs: dict[str, str], command: str) -> Path:
-    """``report.md``: the run's settings, then one section per part of the test (module docstring)."""
-    md = Markdown(setup.out_dir)
-    _report_header(md, m, command)
-    for section in (_report_static, _report_steps, _report_equivalence, _report_predictions):
-        section(md, m, figs, setup.out_dir)
-    return md.write(setup.out_dir / "report.md")
-
-
-def _report_header(md: Markdown, m: dict, command: str) -> None:
-    s = m["settings"]
-    md.heading("Ring attractor versus vector sum: the paper's neural hypothesis tested")
-    md.paragraph(
-        f"{s['n_agents']} agents (seed {s['seed']}; both fusions share the MB wiring and the random streams: "
-        f"{_fmt(s['same_agents'])}), {s['n_walks']} learning walks, world: {s['world']}"
-        f"{' (quick configuration)' if s['quick'] else ''}. Command: `{command}`. "
-        f"Computing the {len(m['stage_wall_all_runs_s'])} stages took {sum(m['stage_wall_all_runs_s'].values()):.0f} s "
-        f"(this run computed {len(m['stage_wall_s'])} of them; its wall time: {m['wall_time_s']:.0f} s)."
-    )
-
-
-def _report_static(md: Markdown, m: dict, figs: dict[str, str], out: Path) -> None:
-    """1. Static agreement: the two-cue sweep and the winner-take-all threshold."""
-    st = m["static"]
-    md.heading("1. Static agreement", 2)
-    eq1 = next(x for x in st["summary"] if x["ratio"] == 1.0) if any(x["ratio"] == 1.0 for x in st["summary"]) else None
-    if eq1 is not None:
-        md.paragraph(f"Two cues of equal weight, conflicts 0-90 deg: the ring's angle is within "
-                     f"{eq1['max_abs_error_deg_upto_90']:.2f} deg of the vector sum's.")
-    md.paragraph(
-        f"Winner-take-all threshold: from a conflict of {_fmt(st['wta_threshold_deg'])} deg the ring's bump sits nearer "
-        f"the stronger cue than the vector sum does (ring angle < 1/2 of the vector-sum angle, with an error beyond the "
-        f"ring's {st['sampling_tolerance_deg']:.2f} deg sampling tolerance) for some weight ratio; the bench's rule "
-        f"(error > 15 deg, or within 10 deg of the stronger cue while the vector sum is not) flags "
-        f"{_fmt(st['wta_threshold_bench_rule_deg'])} deg. Sweep step {st['step_deg']:g} deg. Per ratio:")
-    md.table([{"ratio": f"{x['ratio']:g}:1", "max |err| <= 90 deg": x["max_abs_error_deg_upto_90"],
-               "max |err|": x["max_abs_error_deg"], "winner-take-all from (deg)": x["halfway_from_deg"],
-               "bench rule from (deg)": x["wta_from_deg"]} for x in st["summary"]])
-    md.paragraph("Offset mechanism, max |θ(L) − (θ_H + L)| (deg): " + ", ".join(
-        f"{e['offset_deg']:g}: {e['max_error_deg']:.2f}" for e in st["shift_errors"]))
-    md.image(out / figs["static"], "static sweep")
-
-
-def _report_steps(md: Markdown, m: dict, figs: dict[str, str], out: Path) -> None:
-    """2. Step-level agreement along the replayed walks, and the replay check."""
-    s = m["settings"]
-    sa = m["steps"]
-    md.heading("2. Step-level agreement along the walks", 2)
-    a = sa["all"]
-    if a["n_steps"]:
-        md.paragraph(
-            f"Over {a['n_steps']} Learning-Vector steps of both populations, the two fusions' Learning Vectors differ by a "
-            f"median {a['median_deg']:.2f} deg (90th percentile {a['p90_deg']:.2f}, 99th {a['p99_deg']:.2f}, max "
-            f"{a['max_deg']:.1f}); {a['frac_above_5deg']:.1%} of steps differ by more than 5 deg and "
-            f"{a['frac_above_15deg']:.1%} by more than 15 deg. The ring's steering read-out turns onto its bump within "
-            f"{sa['steering_max_deviation_deg']:.2g} deg (gain {s['steering_gain']:g})."
-        )
-    md.table(sa["by_walk"], columns=["population", "walk", "n_steps", "median_deg", "p90_deg", "p99_deg", "max_deg",
-                                     "frac_above_5deg"])
-    md.paragraph("By the cues' agreement |H| / Σw (low = strong conflict):")
-    md.table([r for r in sa["by_resultant"] if r["n_steps"]],
-             columns=["resultant_from", "resultant_to", "n_steps", "median_deg", "p90_deg", "max_deg"])
-    worst = max((abs(v) for c in sa["replay_check"].values() for x in c for k, v in x.items() if k != "fusion"), default=0.0)
-    md.paragraph(f"Replay check: the replayed novelty, weights and offsets match the recorded ones within {worst:.2g}.")
-    md.image(out / figs["steps"], "step-level agreement")
-
-
-def _report_equivalence(md: Markdown, m: dict, figs: dict[str, str], out: Path) -> None:
-    """3. Behavioural equivalence: TOST verdicts, the per-walk rows, medians and homing success."""
-    eq = m["equivalence"]
-    md.heading("3. Behavioural equivalence", 2)
-    md.paragraph(f"Paired TOST (same agents), margin ±{eq['margin_fraction']:.0%} of the vector model's mean, "
-                 f"α = {eq['alpha']}; CI = 90% interval of ring − vector.")
-    md.table([{"measure": k, "equivalent in": f"{v['equivalent_walks']}/{v['tested_walks']}", "verdict": _verdict(v)}
-              for k, v in eq["verdicts"].items()])
-    md.table([{"measure": r["measure"], "walk/stage": r["walk"], "vector": r["vector_mean"], "ring": r["ring_mean"],
-               "diff %": 100 * r["diff_rel"] if r.get("diff_rel") is not None else None,
-               "90% CI %": (f"[{100 * r['ci_lo_rel']:.1f}, {100 * r['ci_hi_rel']:.1f}]"
-                            if r.get("ci_lo_rel") is not None else "–"),
-               "TOST p": r.get("tost_p"), "equivalent": r["equivalent"], "diff p": r.get("difference_p")}
-              for r in eq["rows"]])
-    md.paragraph("Per-walk medians over agents:")
-    md.table(m["medians"])
-    if "homing" in m:
-        md.paragraph("Homing success (mean over agents) after each walk:")
-        md.table([{"fusion": f, "band": band, **{f"after LW{i + 1}": v for i, v in enumerate(vals)}}
-                  for f, h in m["homing"].items() for band, vals in h.items() if vals is not None])
-    md.image(out / figs["equivalence"], "equivalence")
-    md.image(out / figs["trajectories"], "paired trajectories")
-    if "homing" in figs:
-        md.image(out / figs["homing"], "homing")
-
-
-def _report_predictions(md: Markdown, m: dict, figs: dict[str, str], out: Path) -> None:
-    """4. The manipulations that would tell the fusions apart, and the ants they need."""
-    s = m["settings"]
-    pr = m["predictions"]
-    md.heading("4. What would tell them apart in an ant", 2)
-    md.paragraph(
-        "Effect of each manipulation per agent (treated − control) under each fusion; d = the difference of the two "
-        "predicted effects over their pooled s.d.; n = ants a paired experiment (each ant its own control) would need to "
-        f"tell the predictions apart with power {pr['power']} at two-sided α {pr['alpha']}; two-sample n per group "
-        "compares the treated measure between groups. ∞ / – = no difference to detect or more than a million."
-    )
-    md.table([{"condition": r["condition"], "measure": r["measure"], "walk": r["walk"],
-               "effect vector": r["effect_vector"], "effect ring": r["effect_ring"], "d": r["d_paired"],
-               "n (paired)": r["n_paired"], "d two-sample": r["d_two_sample"],
-               "n per group": r["n_two_sample_per_group"], "sim p": r["model_difference_p"]} for r in pr["rows"]])
-    md.paragraph("sim p: the two fusions' effects compared on the same simulated agents (paired test); where it is "
-                 "not significant, the difference, and so d and n, are poorly determined by this many agents.")
-    sig = [r for r in pr["rows"] if r["n_paired"] is not None and r["model_difference_p"] is not None
-           and math.isfinite(r["model_difference_p"]) and r["model_difference_p"] < 0.05]
-    if sig:
-        b = min(sig, key=lambda r: r["n_paired"])
-        md.paragraph(f"Most discriminating of the differences significant in the simulation: {b['condition']}, "
-                     f"{b['measure']} in LW{b['walk']}: d = {b['d_paired']:.2f}, {b['n_paired']} ants (paired design).")
-    else:
-        md.paragraph(f"No manipulation's predicted difference between the fusions is significant in this simulation "
-                     f"({s['n_agents']} agents, paired, α 0.05).")
-    md.image(out / figs["predictions"], "predictions")
 
 
 def _figures(setup: _Setup, analysis: dict) -> dict[str, str]:
@@ -680,7 +400,7 @@ def run_ringtest(
     metrics["stage_wall_all_runs_s"] = times
     metrics["command"] = command or _command(world, n_agents, out_dir, seed, quick)
     atomic_write_json(out_dir / "ringtest.json", metrics)
-    _report(setup, metrics, figs, metrics["command"])
+    write_report(setup.out_dir, metrics, figs, metrics["command"])
     if bar is not None:
         bar.update(1)
         bar.close()
@@ -705,9 +425,9 @@ def _cmd_ringtest(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
     )  # fmt: skip
     eq = m["equivalence"]["verdicts"]
-    print(f"wrote {Path(args.out) / 'report.md'}; winner-take-all threshold: {_fmt(m['static']['wta_threshold_deg'])} deg")
+    print(f"wrote {Path(args.out) / 'report.md'}; winner-take-all threshold: {fmt(m['static']['wta_threshold_deg'])} deg")
     for k, v in eq.items():
-        print(f"  TOST {k}: {_verdict(v)} ({v['equivalent_walks']}/{v['tested_walks']} walks or stages)")
+        print(f"  TOST {k}: {verdict(v)} ({v['equivalent_walks']}/{v['tested_walks']} walks or stages)")
     return 0
 
 
