@@ -12,6 +12,7 @@ import torch
 from helpers import SyntheticEye
 
 from neuroant import ringtest as rt
+from neuroant.analysis.agreement import AgreementError
 from neuroant.analysis.report import to_jsonable
 from neuroant.analysis.statistics import StatisticsError
 from neuroant.brain import MushroomBody
@@ -60,7 +61,7 @@ def test_static_sweep_matches_vector_sum_at_equal_weights_and_turns_wta_at_large
 
 
 def test_static_sweep_rejects_bad_ratios():
-    with pytest.raises(rt.RingTestError, match="ratios"):
+    with pytest.raises(AgreementError, match="ratios"):
         rt.static_sweep(ratios=(0.5,))
 
 
