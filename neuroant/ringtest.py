@@ -29,6 +29,10 @@ shifted by the offset L to give the Learning Vector. The report has four parts:
    (power 0.8 at two-sided alpha 0.05; paired design: each ant its own control; two-sample
    design: treated ants compared between groups), from the noncentral t distribution.
 
+The analyses are :mod:`neuroant.analysis.agreement`'s and :mod:`neuroant.analysis.statistics`'s,
+the figures :mod:`neuroant.analysis.figures.ring`'s, the report :mod:`neuroant.analysis.ring_report`'s;
+this module runs the experiment: configs, stages, analysis of the stored stages, CLI.
+
 The run is resumable stage by stage (``--resume``, :class:`neuroant.experiments.runner.StageStore`) and
 writes ``figures/*.png``, ``ringtest.json``, ``equivalence.csv`` and ``report.md`` atomically.
 """
@@ -51,24 +55,42 @@ import torch
 
 from neuroant import __version__
 from neuroant.analysis import measures as ms
-from neuroant.analysis.measures import downwind_lean_m, inward_index  # noqa: F401 (re-exported)
-from neuroant.analysis.report import (
-    Markdown,
-    atomic_write_bytes,
-    atomic_write_json,
-    file_digest,
-    write_csv,
+from neuroant.analysis.agreement import (  # noqa: F401 (re-exported: the ring test's analyses)
+    HOMING_BANDS,
+    STATIC_RATIOS,
+    WALK_MEASURES,
+    behavioural_equivalence,
+    homing_table,
+    replay_check,
+    resultant_ratio,
+    static_sweep,
+    step_agreement,
+    step_disagreement_deg,
 )
-from neuroant.analysis.statistics import paired_comparison, tost_paired
-from neuroant.bench.ring import conflict_table, shift_errors
-from neuroant.brain import MushroomBody, RingAttractor
-from neuroant.brain.central_complex import wrap_angle
-from neuroant.config import ModelConfig, RingAttractorConfig
+from neuroant.analysis.figures import (
+    plot_equivalence,
+    plot_homing,
+    plot_paired_trajectories,
+    plot_predictions,
+    plot_static_sweep,
+    plot_step_agreement,
+)
+from neuroant.analysis.measures import downwind_lean_m, inward_index  # noqa: F401 (re-exported)
+from neuroant.analysis.report import atomic_write_json, file_digest, write_csv
+from neuroant.analysis.ring_report import fmt, verdict, write_report
+from neuroant.analysis.statistics import (  # noqa: F401 (power_t_test, required_sample_size: re-exported)
+    equivalence_rows,
+    power_t_test,
+    prediction_row,
+    required_sample_size,
+)
+from neuroant.brain import MushroomBody
+from neuroant.brain.central_complex import wrap_angle  # noqa: F401 (re-exported)
+from neuroant.config import ModelConfig
 from neuroant.errors import NeuroantError
 from neuroant.experiments.config import ExperimentConfig, load_config_file, load_overlay, load_preset
 from neuroant.experiments.runner import StageStore
 from neuroant.sim.homing import HomingResult, homing_test
-from neuroant.sim.records import WalkRecord
 from neuroant.sim.replay import StepReplay, replay_walk, replay_walks  # noqa: F401 (re-exported)
 from neuroant.sim.walks import (  # noqa: F401
     Brain,
@@ -88,9 +110,6 @@ QUICK_OVERRIDES_RINGTEST: dict[str, dict[str, Any]] = {
 QUICK_AGENTS = 3
 DEFAULT_ROTATIONS_DEG = (90.0, 135.0)
 QUICK_ROTATIONS_DEG = (90.0,)
-STATIC_RATIOS = (1.0, 1.5, 2.0, 3.0, 4.0, 8.0)
-WALK_MEASURES = ("max_distance_m", "area_m2", "tortuosity_rad", "n_scans", "alpha_odour", "beta_pi", "gamma_vision")
-HOMING_BANDS = ("all", "near", "far")
 
 
 class RingTestError(NeuroantError, ValueError):
@@ -107,146 +126,12 @@ def fusion_configs(base: ModelConfig) -> dict[str, ModelConfig]:
     return {name: base.replace(learning_vector={"fusion": fusion}) for name, fusion in FUSIONS.items()}
 
 
-# ============================================================================================
-# 1. Static agreement
-# ============================================================================================
-
-
-def static_sweep(ring_config: RingAttractorConfig | None = None, ratios: Sequence[float] = STATIC_RATIOS,
-                 step_deg: float = 5.0) -> dict:
-    """Two-cue conflict sweep of the ring against the vector sum.
-
-    Returns ``rows`` (:func:`neuroant.bench.ring.conflict_table`'s rows plus ``attraction`` =
-    ring angle / vector-sum angle, 1 = vector sum, 0 = the stronger cue alone, and ``halfway``:
-    attraction below 1/2 with an error beyond the ring's sampling tolerance), ``summary`` (per
-    ratio: the largest |error| at conflicts <= 90 deg and overall, the first conflict flagged by
-    the bench's rule, ``wta_from_deg``, and the first flagged ``halfway``, ``halfway_from_deg``),
-    ``wta_threshold_deg`` (the smallest halfway onset over the ratios: from there on, for some
-    ratio, the bump sits nearer the stronger cue than the vector sum; None if never),
-    ``wta_threshold_bench_rule_deg``, ``shift_errors`` (the offset mechanism: max
-    |theta(L) - (theta_H + L)| in deg for L = 0..180 deg) and ``sampling_tolerance_deg`` (their max).
-
-    The bench's rule (error > 15 deg, or the ring within 10 deg of the stronger cue while the
-    vector sum is not) flags small angles at high ratios, where both lie within 10 deg of the
-    stronger cue, by a hair; the halfway rule is relative to the vector sum and so does not.
-    """
-    if not ratios or any(not r >= 1.0 for r in ratios):
-        raise RingTestError(f"ratios must be a non-empty list of numbers >= 1, got {list(ratios)}")
-    ring = RingAttractor(ring_config).double()
-    rows = conflict_table(ring, ratios=tuple(float(r) for r in ratios), step_deg=step_deg)
-    for r in rows:
-        ok = r["defined"] and abs(r["vs_deg"]) > 1e-6
-        r["attraction"] = r["ring_deg"] / r["vs_deg"] if ok else None
-    shifts = [{"offset_deg": L, "max_error_deg": e} for L, e in shift_errors(ring)]
-    tol = max(e["max_error_deg"] for e in shifts)  # the ring's own sampling error (2 pi / N)
-    for r in rows:
-        r["halfway"] = bool(r["attraction"] is not None and r["attraction"] < 0.5 and abs(r["error_deg"]) > tol)
-    summary = []
-    for ratio in ratios:
-        sub = [r for r in rows if r["ratio"] == float(ratio) and r["defined"]]
-        wta = next((r["conflict_deg"] for r in sub if r["wta"]), None)
-        half = next((r["conflict_deg"] for r in sub if r["halfway"]), None)
-        summary.append({
-            "ratio": float(ratio),
-            "max_abs_error_deg_upto_90": max(abs(r["error_deg"]) for r in sub if r["conflict_deg"] <= 90.0),
-            "max_abs_error_deg": max(abs(r["error_deg"]) for r in sub),
-            "wta_from_deg": wta,
-            "halfway_from_deg": half,
-        })  # fmt: skip
-    onsets = [s["halfway_from_deg"] for s in summary if s["halfway_from_deg"] is not None]
-    bench = [s["wta_from_deg"] for s in summary if s["wta_from_deg"] is not None]
-    return {
-        "rows": rows,
-        "summary": summary,
-        "wta_threshold_deg": min(onsets) if onsets else None,
-        "wta_threshold_bench_rule_deg": min(bench) if bench else None,
-        "sampling_tolerance_deg": tol,
-        "shift_errors": shifts,
-        "step_deg": step_deg,
-    }
-
-
-# ============================================================================================
-# Walks: continuing a population in another eye
-# ============================================================================================
-
-
 def _bar(progress: bool, desc: str, unit: str, total: int | None = None):
     if not progress:
         return None
     from tqdm.auto import tqdm
 
     return tqdm(total=total, unit=unit, desc=desc, leave=False)
-
-
-def _unit(angle: torch.Tensor) -> torch.Tensor:
-    return torch.stack([torch.cos(angle), torch.sin(angle)], dim=-1)
-
-
-def replay_check(replay: StepReplay, record: WalkRecord, own: str) -> dict:
-    """Largest absolute differences between the replay and the record (0 = bit for bit).
-
-    ``own`` (the fusion the record was walked with) is passed through for the report.
-    """
-    act = record.active[1:] & (record.step_kind[1:] >= 0)
-
-    def worst(a: torch.Tensor, b: torch.Tensor) -> float:
-        return float((a[1:] - b[1:]).abs()[act].max()) if bool(act.any()) else 0.0
-
-    return {"r_mbon": worst(replay.r_mbon, record.r_mbon), "weights_norm": worst(replay.weights_norm, record.weights),
-            "offset_rad": worst(replay.offset_rad, record.offset_rad), "fusion": own}
-
-
-def step_disagreement_deg(replay: StepReplay) -> torch.Tensor:
-    """``(T, B)`` |angle between the ring's and the vector sum's Learning Vectors| (deg); NaN off LV steps."""
-    d = wrap_angle(replay.theta_lv_rad["ring"] - replay.theta_lv_rad["vector"]).abs()
-    return torch.where(replay.lv_step, torch.rad2deg(d), torch.full_like(d, float("nan")))
-
-
-def resultant_ratio(replay: StepReplay) -> torch.Tensor:
-    """``(T, B)`` |H| / sum of the weights of the vector sum: 1 = cues aligned, 0 = they cancel."""
-    h = (replay.weights[..., None] * _unit(replay.cue_angles_rad)).sum(-2)
-    total = replay.weights.sum(-1)
-    return torch.where(total > 0, h.norm(dim=-1) / torch.where(total > 0, total, torch.ones_like(total)),
-                       torch.full_like(total, float("nan")))
-
-
-def _percentiles(x: np.ndarray) -> dict:
-    if x.size == 0:
-        return {"n_steps": 0}
-    q = np.percentile(x, [50, 90, 99])
-    return {"n_steps": int(x.size), "median_deg": float(q[0]), "p90_deg": float(q[1]), "p99_deg": float(q[2]),
-            "max_deg": float(x.max()), "mean_deg": float(x.mean()),
-            "frac_above_5deg": float((x > 5).mean()), "frac_above_15deg": float((x > 15).mean())}
-
-
-def step_agreement(replays: dict[str, list[StepReplay]]) -> dict:
-    """Summaries of :func:`step_disagreement_deg` per population, walk, and resultant-ratio bin.
-
-    ``replays`` maps the population (the fusion it walked with) to its walks' replays. Also the
-    steering read-out's largest deviation from the ring's Learning-Vector angle on LV steps.
-    """
-    by_walk, pooled, pooled_r = [], [], []
-    steer_max = 0.0
-    for pop, reps in replays.items():
-        for k, rep in enumerate(reps):
-            d = step_disagreement_deg(rep)
-            m = ~torch.isnan(d)
-            x = d[m].numpy()
-            by_walk.append({"population": pop, "walk": k + 1, **_percentiles(x)})
-            pooled.append(x)
-            pooled_r.append(resultant_ratio(rep)[m].numpy())
-            if bool(m.any()):
-                s = wrap_angle(rep.steer_heading_rad - rep.theta_lv_rad["ring"]).abs()[m]
-                steer_max = max(steer_max, float(torch.rad2deg(s).max()))
-    x = np.concatenate(pooled) if pooled else np.zeros(0)
-    r = np.concatenate(pooled_r) if pooled_r else np.zeros(0)
-    edges = np.array([0.0, 0.25, 0.5, 0.75, 0.9, 1.0 + 1e-9])
-    by_r = []
-    for lo, hi in zip(edges[:-1], edges[1:]):
-        sel = (r >= lo) & (r < hi)
-        by_r.append({"resultant_from": float(lo), "resultant_to": float(min(hi, 1.0)), **_percentiles(x[sel])})
-    return {"by_walk": by_walk, "all": _percentiles(x), "by_resultant": by_r, "steering_max_deviation_deg": steer_max}
 
 
 # ============================================================================================
@@ -269,144 +154,6 @@ def homing_test_fused(
     if len(stage_mbs) == 0:
         raise RingTestError("homing_test_fused needs at least one stage")
     return homing_test(stage_mbs, eye, config, keys, progress=progress, fusion=fusion)
-
-
-def equivalence_rows(a: np.ndarray, b: np.ndarray, margin_fraction: float, alpha: float = 0.05) -> dict:
-    """Paired TOST of ``b`` (ring) against ``a`` (vector), margin = ``margin_fraction`` x |mean(a)|.
-
-    Returns the means, the difference ring - vector and its (1 - 2 alpha) CI, both absolute and
-    as a fraction of the vector mean, the TOST p and verdict, and a plain paired test
-    (:func:`neuroant.analysis.statistics.paired_comparison`) of any difference at all.
-    """
-    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
-    ref = float(np.mean(a))
-    out = {"vector_mean": ref, "ring_mean": float(np.mean(b)), "n": int(a.size)}
-    margin = margin_fraction * abs(ref)
-    if not margin > 0:
-        return {**out, "margin": 0.0, "diff": float(np.mean(b - a)), "equivalent": None,
-                "note": "vector mean is 0: a relative margin is undefined"}
-    t = tost_paired(b, a, margin=margin, alpha=alpha)
-    pc = paired_comparison(b, a)
-    return {
-        **out, "margin": margin, "diff": t.diff, "ci_lo": t.ci[0], "ci_hi": t.ci[1],
-        "diff_rel": t.diff / abs(ref), "ci_lo_rel": t.ci[0] / abs(ref), "ci_hi_rel": t.ci[1] / abs(ref),
-        "tost_p": t.p, "equivalent": bool(t.equivalent), "difference_test": pc.test, "difference_p": pc.p,
-        "note": "",
-    }  # fmt: skip
-
-
-def _homing_table(h: HomingResult, config: ModelConfig) -> ms.HomingSuccess:
-    """Success near (up to ``homing.near_max_m``), far and all, as ``reproduce`` bands them."""
-    near = config.homing.near_max_m
-    return ms.homing_success_table(h.success, h.release_dist_m, near_m=(0.0, near), far_m=(near + 1e-9, float("inf")))
-
-
-def behavioural_equivalence(rows: dict[str, list[dict]], homing: dict[str, HomingResult] | None,
-                            config: ModelConfig, margin_fraction: float = 0.1) -> dict:
-    """TOST per measure x walk (walk table rows per fusion) and homing success per band x stage."""
-    out = []
-    walks = sorted({r["walk"] for r in rows["vector"]})
-    for m in WALK_MEASURES:
-        for w in walks:
-            a, b = ms.column(rows["vector"], m, w).astype(float), ms.column(rows["ring"], m, w).astype(float)
-            out.append({"measure": m, "walk": w, **equivalence_rows(a, b, margin_fraction)})
-    if homing is not None:
-        tables = {f: _homing_table(h, config) for f, h in homing.items()}
-        S = tables["vector"].all.shape[1]
-        for band in HOMING_BANDS:
-            for s in range(S):
-                a, b = getattr(tables["vector"], band)[:, s], getattr(tables["ring"], band)[:, s]
-                if np.isnan(a).any() or np.isnan(b).any():
-                    continue
-                out.append({"measure": f"homing_success_{band}", "walk": s + 1, **equivalence_rows(a, b, margin_fraction)})
-    verdicts = {}
-    for m in dict.fromkeys(r["measure"] for r in out):
-        sub = [r for r in out if r["measure"] == m]
-        tested = [r for r in sub if r["equivalent"] is not None]
-        verdicts[m] = {"equivalent_walks": sum(bool(r["equivalent"]) for r in tested), "tested_walks": len(tested),
-                       "walks": len(sub), "all_equivalent": bool(tested) and all(r["equivalent"] for r in tested)}
-    return {"margin_fraction": margin_fraction, "alpha": 0.05, "rows": out, "verdicts": verdicts}
-
-
-# ============================================================================================
-# 4. Predictions: manipulations that would tell the fusions apart, and the power they need
-# ============================================================================================
-
-
-def power_t_test(effect_size: float, n: int, alpha: float = 0.05, design: str = "paired") -> float:
-    """Power of a two-sided t-test at standardised effect ``effect_size``.
-
-    ``design='paired'`` (or a one-sample test): ``n`` subjects, df ``n - 1``, noncentrality
-    ``d sqrt(n)``; ``'two_sample'``: ``n`` per group, df ``2n - 2``, noncentrality ``d sqrt(n / 2)``.
-    """
-    from scipy import stats
-
-    if design not in ("paired", "two_sample"):
-        raise RingTestError(f"design must be 'paired' or 'two_sample', got {design!r}")
-    if n < 2:
-        raise RingTestError(f"n must be >= 2, got {n}")
-    d = abs(float(effect_size))
-    df, nc = (n - 1, d * math.sqrt(n)) if design == "paired" else (2 * n - 2, d * math.sqrt(n / 2))
-    tc = stats.t.ppf(1 - alpha / 2, df)
-    return float(stats.nct.sf(tc, df, nc) + stats.nct.cdf(-tc, df, nc))
-
-
-def required_sample_size(effect_size: float, alpha: float = 0.05, power: float = 0.8, design: str = "paired",
-                         n_max: int = 1_000_000) -> int | None:
-    """Smallest ``n`` (subjects, or per group for ``'two_sample'``) reaching ``power``; None if above ``n_max``."""
-    if not 0 < power < 1 or not 0 < alpha < 1:
-        raise RingTestError(f"power and alpha must lie in (0, 1), got {power}, {alpha}")
-    d = abs(float(effect_size))
-    if not math.isfinite(d) or d == 0:
-        return None
-    if power_t_test(d, 2, alpha, design) >= power:
-        return 2
-    lo, hi = 2, 4  # power grows with n: double until it is reached (the noncentrality stays moderate), then bisect
-    while power_t_test(d, hi, alpha, design) < power:
-        if hi >= n_max:
-            return None
-        lo, hi = hi, min(2 * hi, n_max)
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if power_t_test(d, mid, alpha, design) >= power:
-            hi = mid
-        else:
-            lo = mid
-    return hi
-
-
-def _sd_pooled(x: np.ndarray, y: np.ndarray) -> float:
-    return float(math.sqrt((np.var(x, ddof=1) + np.var(y, ddof=1)) / 2)) if x.size > 1 else float("nan")
-
-
-def prediction_row(control: dict[str, np.ndarray], treated: dict[str, np.ndarray], alpha: float = 0.05,
-                   power: float = 0.8) -> dict:
-    """Effect of a manipulation under each fusion and what an experiment needs to tell them apart.
-
-    ``control``/``treated`` map fusion -> per-agent values (same agents). The manipulation's effect
-    per agent is ``treated - control``. ``d_paired`` = difference of the two fusions' mean effects
-    over the pooled s.d. of the effects (an experiment measuring each ant's effect, compared with
-    the two predictions); ``d_two_sample`` = difference of the treated means over their pooled
-    s.d. Sample sizes for power ``power`` at two-sided ``alpha``; None = not reachable (no
-    difference, or above a million).
-    """
-    eff = {f: np.asarray(treated[f], float) - np.asarray(control[f], float) for f in FUSIONS}
-    delta = float(eff["ring"].mean() - eff["vector"].mean())
-    sd_eff = _sd_pooled(eff["ring"], eff["vector"])
-    sd_tr = _sd_pooled(np.asarray(treated["ring"], float), np.asarray(treated["vector"], float))
-    d_paired = delta / sd_eff if sd_eff > 0 else (0.0 if delta == 0 else float("inf"))
-    diff_tr = float(np.mean(treated["ring"]) - np.mean(treated["vector"]))
-    d_two = diff_tr / sd_tr if sd_tr > 0 else (0.0 if diff_tr == 0 else float("inf"))
-    same_agents = paired_comparison(eff["ring"], eff["vector"])
-    return {
-        "effect_vector": float(eff["vector"].mean()), "effect_ring": float(eff["ring"].mean()),
-        "effect_vector_p": paired_comparison(treated["vector"], control["vector"]).p,
-        "effect_ring_p": paired_comparison(treated["ring"], control["ring"]).p,
-        "treated_vector": float(np.mean(treated["vector"])), "treated_ring": float(np.mean(treated["ring"])),
-        "delta": delta, "d_paired": d_paired, "n_paired": required_sample_size(d_paired, alpha, power, "paired"),
-        "d_two_sample": d_two, "n_two_sample_per_group": required_sample_size(d_two, alpha, power, "two_sample"),
-        "model_difference_p": same_agents.p, "model_difference_test": same_agents.test, "n_agents": int(eff["ring"].size),
-    }  # fmt: skip
 
 
 # ============================================================================================
@@ -525,7 +272,7 @@ def _analyse(setup: _Setup, store: StageStore) -> dict:
     if homing is not None:
         metrics["homing"] = {}
         for f, h in homing.items():
-            table = _homing_table(h, setup.base)
+            table = homing_table(h, setup.base)
             # mean success over agents per stage; None for a band without release points (e.g. --quick's far band)
             metrics["homing"][f] = {band: (None if np.isnan(getattr(table, band)).all()
                                            else [float(v) for v in getattr(table, band).mean(0)]) for band in HOMING_BANDS}
@@ -552,333 +299,6 @@ def _analyse(setup: _Setup, store: StageStore) -> dict:
     ring_cfg = cfgs["ring"].ring_attractor
     metrics["settings"]["steering_gain"] = ring_cfg.steering_gain
     return {"metrics": metrics, "rows": rows, "results": results, "replays": replays, "homing": homing}
-
-
-# ---------------------------------------------------------------------------------- figures
-
-_COLORS = {"vector": "#0072b2", "ring": "#d55e00"}
-_STYLE = {"font.size": 8, "axes.titlesize": 9, "axes.labelsize": 8, "legend.fontsize": 7, "xtick.labelsize": 7,
-          "ytick.labelsize": 7, "axes.spines.top": False, "axes.spines.right": False, "lines.linewidth": 1.0}
-
-
-def _figure(w: float, h: float):
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(w, h), layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def _save(fig, path: Path) -> Path:
-    import io
-
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=150, metadata={"Software": None})
-    return atomic_write_bytes(path, buf.getvalue())
-
-
-def plot_static_sweep(static: dict, path: Path) -> Path:
-    """Decoded angle and its error against the vector sum over conflict, per weight ratio."""
-    import matplotlib
-
-    with matplotlib.rc_context(_STYLE):
-        fig = _figure(7.0, 2.8)
-        ax1, ax2 = fig.subplots(1, 2)
-        cmap = matplotlib.colormaps["viridis"]
-        ratios = [s["ratio"] for s in static["summary"]]
-        for i, ratio in enumerate(ratios):
-            c = cmap(i / max(len(ratios) - 1, 1))
-            sub = [r for r in static["rows"] if r["ratio"] == ratio and r["defined"]]
-            x = [r["conflict_deg"] for r in sub]
-            ax1.plot(x, [r["vs_deg"] for r in sub], "--", color=c, linewidth=0.8)
-            ax1.plot(x, [r["ring_deg"] for r in sub], "-", color=c, label=f"{ratio:g}:1")
-            ax2.plot(x, [r["error_deg"] for r in sub], "-", color=c, label=f"{ratio:g}:1")
-            s = next(s for s in static["summary"] if s["ratio"] == ratio)
-            if s["halfway_from_deg"] is not None:
-                r0 = next(r for r in sub if r["conflict_deg"] == s["halfway_from_deg"])
-                ax2.plot([r0["conflict_deg"]], [r0["error_deg"]], "v", color=c, markersize=5)
-        ax1.set_xlabel("cue conflict (deg)")
-        ax1.set_ylabel("decoded angle (deg)")
-        ax1.set_title("ring (solid) vs vector sum (dashed)")
-        ax1.legend(title="weight ratio", frameon=False)
-        ax2.axhspan(-5, 5, color="0.9", zorder=0)
-        ax2.axhline(0, color="0.5", linewidth=0.6)
-        ax2.set_xlabel("cue conflict (deg)")
-        ax2.set_ylabel("ring - vector sum (deg)")
-        ax2.set_title("error; ▼ = winner-take-all onset; band ±5 deg")
-        return _save(fig, path)
-
-
-def plot_step_agreement(replays: dict[str, list[StepReplay]], path: Path) -> Path:
-    """Distribution of |Δθ_LV| on LV steps per walk, and its median against the cues' resultant ratio."""
-    import matplotlib
-
-    with matplotlib.rc_context(_STYLE):
-        fig = _figure(7.0, 2.8)
-        ax1, ax2 = fig.subplots(1, 2)
-        pooled_x, pooled_r = [], []
-        K = max(len(v) for v in replays.values())
-        cmap = matplotlib.colormaps["plasma"]
-        for k in range(K):
-            xs = []
-            for reps in replays.values():
-                if k < len(reps):
-                    d = step_disagreement_deg(reps[k])
-                    m = ~torch.isnan(d)
-                    xs.append(d[m].numpy())
-                    pooled_x.append(d[m].numpy())
-                    pooled_r.append(resultant_ratio(reps[k])[m].numpy())
-            x = np.sort(np.concatenate(xs)) if xs else np.zeros(0)
-            if x.size:
-                ax1.plot(np.maximum(x, 1e-3), 1 - np.arange(x.size) / x.size, color=cmap(k / max(K, 2)), label=f"LW{k + 1}")
-        ax1.set_xscale("log")
-        ax1.set_xlabel("|θ_LV ring − θ_LV vector| (deg)")
-        ax1.set_ylabel("fraction of LV steps ≥ x")
-        ax1.set_title("step-level disagreement along the walks")
-        ax1.axvline(5, color="0.6", linestyle=":")
-        ax1.legend(frameon=False)
-        x = np.concatenate(pooled_x) if pooled_x else np.zeros(0)
-        r = np.concatenate(pooled_r) if pooled_r else np.zeros(0)
-        if x.size:
-            ax2.plot(r, x, ".", color="0.6", markersize=1, alpha=0.3, rasterized=True)
-            edges = np.linspace(0, 1, 11)
-            mid, med, p90 = [], [], []
-            for lo, hi in zip(edges[:-1], edges[1:]):
-                sel = (r >= lo) & (r <= hi)
-                if sel.sum() >= 5:
-                    mid.append((lo + hi) / 2)
-                    med.append(np.median(x[sel]))
-                    p90.append(np.percentile(x[sel], 90))
-            ax2.plot(mid, med, "o-", color="black", markersize=3, label="median")
-            ax2.plot(mid, p90, "s--", color="black", markersize=3, label="90th percentile")
-            ax2.set_yscale("symlog", linthresh=1.0)
-            ax2.legend(frameon=False)
-        ax2.set_xlabel("|H| / Σ weights (1 = cues agree)")
-        ax2.set_ylabel("|Δθ_LV| (deg)")
-        ax2.set_title("disagreement grows with cue conflict")
-        return _save(fig, path)
-
-
-def plot_equivalence(eq: dict, path: Path) -> Path:
-    """Forest plot: ring - vector as a fraction of the vector mean, 90% CI, against ± margin."""
-    import matplotlib
-
-    rows = [r for r in eq["rows"] if r.get("equivalent") is not None]
-    with matplotlib.rc_context(_STYLE):
-        fig = _figure(5.5, 0.5 + 0.16 * max(len(rows), 1))
-        ax = fig.subplots()
-        m = eq["margin_fraction"]
-        ax.axvspan(-m, m, color="0.9", zorder=0)
-        ax.axvline(0, color="0.5", linewidth=0.6)
-        y = np.arange(len(rows))[::-1]
-        for yi, r in zip(y, rows):
-            c = "#1a9850" if r["equivalent"] else "#d73027"
-            ax.plot([r["ci_lo_rel"], r["ci_hi_rel"]], [yi, yi], color=c, linewidth=1.2)
-            ax.plot([r["diff_rel"]], [yi], "o", color=c, markersize=3)
-        ax.set_yticks(y, [f"{r['measure']} LW{r['walk']}" if not r["measure"].startswith("homing")
-                          else f"{r['measure']} after LW{r['walk']}" for r in rows])
-        ax.set_xlabel("(ring − vector) / vector mean, 90% CI; band = TOST margin")
-        ax.set_title("TOST: green = equivalent, red = not shown equivalent")
-        lim = max([abs(v) for r in rows for v in (r["ci_lo_rel"], r["ci_hi_rel"])] + [2 * m])
-        ax.set_xlim(-min(lim * 1.05, 5.0), min(lim * 1.05, 5.0))
-        return _save(fig, path)
-
-
-def plot_paired_trajectories(results: dict[str, LearningWalkResult], path: Path, agents: Sequence[int]) -> Path:
-    """The same agents' walks with each fusion, overlaid; agents in rows, walks in columns."""
-    import matplotlib
-    from matplotlib.lines import Line2D
-
-    with matplotlib.rc_context(_STYLE):
-        K = len(results["vector"].records)
-        fig = _figure(1.9 * K + 0.3, 1.8 * len(agents) + 0.5)
-        axes = fig.subplots(len(agents), K, squeeze=False)
-        for j in range(K):
-            recs = {f: results[f].records[j] for f in FUSIONS}
-            lim = 1.08 * max(float(recs[f].xy_m[: int(recs[f].n_steps[b]) + 1, b].norm(dim=-1).max())
-                             for f in FUSIONS for b in agents) or 0.01
-            for i, b in enumerate(agents):
-                ax = axes[i, j]
-                for f, rec in recs.items():
-                    p = rec.xy_m[: int(rec.n_steps[b]) + 1, b].numpy()
-                    ax.plot(p[:, 0], p[:, 1], color=_COLORS[f], linewidth=0.6, alpha=0.85)
-                ax.plot([0], [0], "^", color="black", markersize=4)
-                ax.set_xlim(-lim, lim)
-                ax.set_ylim(-lim, lim)
-                ax.set_aspect("equal")
-                if i == 0:
-                    ax.set_title(f"LW{j + 1}")
-                if j == 0:
-                    ax.set_ylabel(f"agent {b}\ny (m)")
-        fig.legend(handles=[Line2D([], [], color=_COLORS[f], label=f"{f} fusion") for f in FUSIONS],
-                   loc="outside lower center", ncols=2, frameon=False)
-        return _save(fig, path)
-
-
-def plot_homing(homing: dict[str, dict], path: Path) -> Path:
-    """Homing success (all releases) per stage, both fusions."""
-    import matplotlib
-
-    with matplotlib.rc_context(_STYLE):
-        fig = _figure(3.2, 2.4)
-        ax = fig.subplots()
-        for f, h in homing.items():
-            s = np.arange(1, len(h["all"]) + 1)
-            ax.plot(s, h["all"], "o-", color=_COLORS[f], label=f"{f}: all")
-            if h["near"] is not None:
-                ax.plot(s, h["near"], "s--", color=_COLORS[f], alpha=0.6, label=f"{f}: near")
-        ax.set_xticks(s, [f"after LW{k}" for k in s])
-        ax.set_ylim(0, 1)
-        ax.set_ylabel("homing success")
-        ax.legend(frameon=False)
-        return _save(fig, path)
-
-
-def plot_predictions(preds: dict, path: Path) -> Path:
-    """Effect sizes that would separate the fusions and the ants a paired experiment would need."""
-    import matplotlib
-
-    rows = preds["rows"]
-    with matplotlib.rc_context(_STYLE):
-        fig = _figure(7.5, 0.9 + 0.17 * max(len(rows), 1))
-        ax1, ax2 = fig.subplots(1, 2, sharey=True)
-        y = np.arange(len(rows))[::-1]
-        short = {"asymmetric odour (wind plume)": "plume"}
-        labels = [f"{short.get(r['condition'], r['condition'].replace('panorama rotated', 'rotated'))}: "
-                  f"{r['measure']} LW{r['walk']}" for r in rows]
-        d = [abs(r["d_paired"]) if math.isfinite(r["d_paired"]) else 0.0 for r in rows]
-        ax1.barh(y, d, color="0.5")
-        ax1.set_yticks(y, labels)
-        ax1.set_xlabel("|d| = Δ predicted effect / s.d.")
-        for thr in (0.2, 0.5, 0.8):
-            ax1.axvline(thr, color="0.8", linestyle=":")
-        n = [r["n_paired"] if r["n_paired"] is not None else np.nan for r in rows]
-        ax2.barh(y, n, color="#7570b3")
-        ax2.set_xscale("log")
-        ax2.set_xlabel(f"ants needed (paired t, power {preds['power']:g})")
-        return _save(fig, path)
-
-
-# ---------------------------------------------------------------------------------- report
-
-
-def _fmt(v, f: str = ".3g") -> str:
-    if v is None:
-        return "–"
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, float):
-        return format(v, f) if math.isfinite(v) else "∞"
-    return str(v)
-
-
-def _verdict(v: dict) -> str:
-    if v["tested_walks"] == 0:
-        return "not testable (the vector model's value is 0)"
-    if v["all_equivalent"]:
-        return "equivalent"
-    return "equivalent in some walks" if v["equivalent_walks"] else "not shown equivalent"
-
-
-def _report(setup: _Setup, m: dict, figs: dict[str, str], command: str) -> Path:
-    md = Markdown(setup.out_dir)
-    s = m["settings"]
-    md.heading("Ring attractor versus vector sum: the paper's neural hypothesis tested")
-    md.paragraph(
-        f"{s['n_agents']} agents (seed {s['seed']}; both fusions share the MB wiring and the random streams: "
-        f"{_fmt(s['same_agents'])}), {s['n_walks']} learning walks, world: {s['world']}"
-        f"{' (quick configuration)' if s['quick'] else ''}. Command: `{command}`. "
-        f"Computing the {len(m['stage_wall_all_runs_s'])} stages took {sum(m['stage_wall_all_runs_s'].values()):.0f} s "
-        f"(this run computed {len(m['stage_wall_s'])} of them; its wall time: {m['wall_time_s']:.0f} s)."
-    )
-    st = m["static"]
-    md.heading("1. Static agreement", 2)
-    eq1 = next(x for x in st["summary"] if x["ratio"] == 1.0) if any(x["ratio"] == 1.0 for x in st["summary"]) else None
-    if eq1 is not None:
-        md.paragraph(f"Two cues of equal weight, conflicts 0-90 deg: the ring's angle is within "
-                     f"{eq1['max_abs_error_deg_upto_90']:.2f} deg of the vector sum's.")
-    md.paragraph(
-        f"Winner-take-all threshold: from a conflict of {_fmt(st['wta_threshold_deg'])} deg the ring's bump sits nearer "
-        f"the stronger cue than the vector sum does (ring angle < 1/2 of the vector-sum angle, with an error beyond the "
-        f"ring's {st['sampling_tolerance_deg']:.2f} deg sampling tolerance) for some weight ratio; the bench's rule "
-        f"(error > 15 deg, or within 10 deg of the stronger cue while the vector sum is not) flags "
-        f"{_fmt(st['wta_threshold_bench_rule_deg'])} deg. Sweep step {st['step_deg']:g} deg. Per ratio:")
-    md.table([{"ratio": f"{x['ratio']:g}:1", "max |err| <= 90 deg": x["max_abs_error_deg_upto_90"],
-               "max |err|": x["max_abs_error_deg"], "winner-take-all from (deg)": x["halfway_from_deg"],
-               "bench rule from (deg)": x["wta_from_deg"]} for x in st["summary"]])
-    md.paragraph("Offset mechanism, max |θ(L) − (θ_H + L)| (deg): " + ", ".join(
-        f"{e['offset_deg']:g}: {e['max_error_deg']:.2f}" for e in st["shift_errors"]))
-    md.image(setup.out_dir / figs["static"], "static sweep")
-
-    sa = m["steps"]
-    md.heading("2. Step-level agreement along the walks", 2)
-    a = sa["all"]
-    if a["n_steps"]:
-        md.paragraph(
-            f"Over {a['n_steps']} Learning-Vector steps of both populations, the two fusions' Learning Vectors differ by a "
-            f"median {a['median_deg']:.2f} deg (90th percentile {a['p90_deg']:.2f}, 99th {a['p99_deg']:.2f}, max "
-            f"{a['max_deg']:.1f}); {a['frac_above_5deg']:.1%} of steps differ by more than 5 deg and "
-            f"{a['frac_above_15deg']:.1%} by more than 15 deg. The ring's steering read-out turns onto its bump within "
-            f"{sa['steering_max_deviation_deg']:.2g} deg (gain {s['steering_gain']:g})."
-        )
-    md.table(sa["by_walk"], columns=["population", "walk", "n_steps", "median_deg", "p90_deg", "p99_deg", "max_deg",
-                                     "frac_above_5deg"])
-    md.paragraph("By the cues' agreement |H| / Σw (low = strong conflict):")
-    md.table([r for r in sa["by_resultant"] if r["n_steps"]],
-             columns=["resultant_from", "resultant_to", "n_steps", "median_deg", "p90_deg", "max_deg"])
-    worst = max((abs(v) for c in sa["replay_check"].values() for x in c for k, v in x.items() if k != "fusion"), default=0.0)
-    md.paragraph(f"Replay check: the replayed novelty, weights and offsets match the recorded ones within {worst:.2g}.")
-    md.image(setup.out_dir / figs["steps"], "step-level agreement")
-
-    eq = m["equivalence"]
-    md.heading("3. Behavioural equivalence", 2)
-    md.paragraph(f"Paired TOST (same agents), margin ±{eq['margin_fraction']:.0%} of the vector model's mean, "
-                 f"α = {eq['alpha']}; CI = 90% interval of ring − vector.")
-    md.table([{"measure": k, "equivalent in": f"{v['equivalent_walks']}/{v['tested_walks']}", "verdict": _verdict(v)}
-              for k, v in eq["verdicts"].items()])
-    md.table([{"measure": r["measure"], "walk/stage": r["walk"], "vector": r["vector_mean"], "ring": r["ring_mean"],
-               "diff %": 100 * r["diff_rel"] if r.get("diff_rel") is not None else None,
-               "90% CI %": (f"[{100 * r['ci_lo_rel']:.1f}, {100 * r['ci_hi_rel']:.1f}]"
-                            if r.get("ci_lo_rel") is not None else "–"),
-               "TOST p": r.get("tost_p"), "equivalent": r["equivalent"], "diff p": r.get("difference_p")}
-              for r in eq["rows"]])
-    md.paragraph("Per-walk medians over agents:")
-    md.table(m["medians"])
-    if "homing" in m:
-        md.paragraph("Homing success (mean over agents) after each walk:")
-        md.table([{"fusion": f, "band": band, **{f"after LW{i + 1}": v for i, v in enumerate(vals)}}
-                  for f, h in m["homing"].items() for band, vals in h.items() if vals is not None])
-    md.image(setup.out_dir / figs["equivalence"], "equivalence")
-    md.image(setup.out_dir / figs["trajectories"], "paired trajectories")
-    if "homing" in figs:
-        md.image(setup.out_dir / figs["homing"], "homing")
-
-    pr = m["predictions"]
-    md.heading("4. What would tell them apart in an ant", 2)
-    md.paragraph(
-        "Effect of each manipulation per agent (treated − control) under each fusion; d = the difference of the two "
-        "predicted effects over their pooled s.d.; n = ants a paired experiment (each ant its own control) would need to "
-        f"tell the predictions apart with power {pr['power']} at two-sided α {pr['alpha']}; two-sample n per group "
-        "compares the treated measure between groups. ∞ / – = no difference to detect or more than a million."
-    )
-    md.table([{"condition": r["condition"], "measure": r["measure"], "walk": r["walk"],
-               "effect vector": r["effect_vector"], "effect ring": r["effect_ring"], "d": r["d_paired"],
-               "n (paired)": r["n_paired"], "d two-sample": r["d_two_sample"],
-               "n per group": r["n_two_sample_per_group"], "sim p": r["model_difference_p"]} for r in pr["rows"]])
-    md.paragraph("sim p: the two fusions' effects compared on the same simulated agents (paired test); where it is "
-                 "not significant, the difference, and so d and n, are poorly determined by this many agents.")
-    sig = [r for r in pr["rows"] if r["n_paired"] is not None and r["model_difference_p"] is not None
-           and math.isfinite(r["model_difference_p"]) and r["model_difference_p"] < 0.05]
-    if sig:
-        b = min(sig, key=lambda r: r["n_paired"])
-        md.paragraph(f"Most discriminating of the differences significant in the simulation: {b['condition']}, "
-                     f"{b['measure']} in LW{b['walk']}: d = {b['d_paired']:.2f}, {b['n_paired']} ants (paired design).")
-    else:
-        md.paragraph(f"No manipulation's predicted difference between the fusions is significant in this simulation "
-                     f"({s['n_agents']} agents, paired, α 0.05).")
-    md.image(setup.out_dir / figs["predictions"], "predictions")
-    return md.write(setup.out_dir / "report.md")
 
 
 def _figures(setup: _Setup, analysis: dict) -> dict[str, str]:
@@ -981,7 +401,7 @@ def run_ringtest(
     metrics["stage_wall_all_runs_s"] = times
     metrics["command"] = command or _command(world, n_agents, out_dir, seed, quick)
     atomic_write_json(out_dir / "ringtest.json", metrics)
-    _report(setup, metrics, figs, metrics["command"])
+    write_report(setup.out_dir, metrics, figs, metrics["command"])
     if bar is not None:
         bar.update(1)
         bar.close()
@@ -1006,9 +426,9 @@ def _cmd_ringtest(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
     )  # fmt: skip
     eq = m["equivalence"]["verdicts"]
-    print(f"wrote {Path(args.out) / 'report.md'}; winner-take-all threshold: {_fmt(m['static']['wta_threshold_deg'])} deg")
+    print(f"wrote {Path(args.out) / 'report.md'}; winner-take-all threshold: {fmt(m['static']['wta_threshold_deg'])} deg")
     for k, v in eq.items():
-        print(f"  TOST {k}: {_verdict(v)} ({v['equivalent_walks']}/{v['tested_walks']} walks or stages)")
+        print(f"  TOST {k}: {verdict(v)} ({v['equivalent_walks']}/{v['tested_walks']} walks or stages)")
     return 0
 
 

@@ -12,7 +12,9 @@ import torch
 from helpers import SyntheticEye, same
 
 from neuroant import ringtest as rt
+from neuroant.analysis.agreement import AgreementError
 from neuroant.analysis.report import to_jsonable
+from neuroant.analysis.statistics import StatisticsError
 from neuroant.brain import MushroomBody
 from neuroant.config import ModelConfig
 from neuroant.sim import random as rng
@@ -60,7 +62,7 @@ def test_static_sweep_matches_vector_sum_at_equal_weights_and_turns_wta_at_large
 
 
 def test_static_sweep_rejects_bad_ratios():
-    with pytest.raises(rt.RingTestError, match="ratios"):
+    with pytest.raises(AgreementError, match="ratios"):
         rt.static_sweep(ratios=(0.5,))
 
 
@@ -155,7 +157,7 @@ def test_required_sample_size_matches_textbook_values():
     assert rt.required_sample_size(0.0) is None
     p = rt.power_t_test(0.5, 64, design="two_sample")
     assert 0.80 <= p < 0.81 and rt.power_t_test(0.5, 63, design="two_sample") < 0.80
-    with pytest.raises(rt.RingTestError, match="design"):
+    with pytest.raises(StatisticsError, match="design"):
         rt.power_t_test(0.5, 10, design="anova")
 
 
