@@ -41,5 +41,5 @@ nb.show(fig.plot_cue_weights_within_walk(result.records[1], nb.out / "weights_lw
 
 # %%
 for w in sorted({r["walk"] for r in rows}):
-    print(f"LW{w}: " + ", ".join(f"{k} {np.mean(ms.column(rows, k, w)):.3f}" for k in fig.CUE_COLUMNS))
+    print(f"LW{w}: " + ", ".join(f"{k} {np.mean(ms.column(rows, k, w)):.3f}" for k in ms.weight_columns(rows)))
 nb.show(fig.plot_cue_weights_across_walks(rows, nb.out / "weights_across.png"))

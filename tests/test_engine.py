@@ -10,6 +10,7 @@ import pytest
 import torch
 
 from helpers import SyntheticEye, same
+from neuroant.analysis import figures as fig
 from neuroant.analysis import measures as ms
 from neuroant.brain import LateralHorn, LearningVector, PathIntegrator, cues
 from neuroant.brain.central_complex import PIState, wrap_angle
@@ -195,7 +196,7 @@ def _tiny(**lv) -> ModelConfig:
                                  mushroom_body={"n_kc": 400}, learning_vector=lv)  # fmt: skip
 
 
-def test_a_registered_fourth_cue_changes_the_walks(wind_cue):
+def test_a_registered_fourth_cue_changes_the_walks(wind_cue, tmp_path):
     base, _ = run_learning_walks(_tiny(), SyntheticEye(), 3, seed=4)
     windy, _ = run_learning_walks(_tiny(cues=["odour", "pi", "vision", "wind"]), SyntheticEye(), 3, seed=4)
     rec = windy.records[0]
@@ -207,6 +208,11 @@ def test_a_registered_fourth_cue_changes_the_walks(wind_cue):
     assert "delta_wind" in rows[0] and 0 < rows[0]["delta_wind"] < 1
     total = sum(rows[0][c] for c in ("alpha_odour", "beta_pi", "gamma_vision", "delta_wind"))
     assert total == pytest.approx(1.0)
+    # the figures read the cues from the records and rows: four stacked bars, the wind labelled
+    fig.plot_cue_weights_within_walk(rec, tmp_path / "within.png")
+    fig.plot_cue_weights_across_walks(rows, tmp_path / "across.png")
+    fig.plot_vision_comparison(rows, rows, tmp_path / "groups.png")
+    assert ms.weight_columns(rows) == ["alpha_odour", "beta_pi", "gamma_vision", "delta_wind"]
 
 
 def test_cue_names_are_validated_at_the_config():

@@ -318,6 +318,14 @@ def cue_columns(record: WalkRecord) -> list[str]:
     return [cues.get(n).column for n in record.cue_names]
 
 
+def weight_columns(rows: Sequence[dict]) -> list[str]:
+    """The cue-weight columns of walk-table ``rows`` (``alpha_odour``, ...), in their order."""
+    from neuroant.brain import cues
+
+    known = {cues.get(n).column for n in cues.registered()}
+    return [k for k in (rows[0] if rows else {}) if k in known]
+
+
 def walk_table(
     records: Sequence[WalkRecord],
     area_subsample: Callable[[int], int] = default_area_subsample,

@@ -27,9 +27,6 @@ from neuroant.analysis.figures.ring import (
     plot_step_agreement,
 )
 from neuroant.analysis.figures.style import (
-    CUE_COLORS,
-    CUE_COLUMNS,
-    CUE_NAMES,
     DPI,
     FUSION_COLORS,
     GROUP_COLORS,
@@ -46,7 +43,7 @@ from neuroant.analysis.figures.walks import (
 )
 
 __all__ = [
-    "CUE_COLORS", "CUE_COLUMNS", "CUE_NAMES", "DPI", "FUSION_COLORS", "GROUP_COLORS", "MBON_LABEL", "OKABE_ITO",
+    "DPI", "FUSION_COLORS", "GROUP_COLORS", "MBON_LABEL", "OKABE_ITO",
     "WALK_COLORS",
     "plot_cue_weights_across_walks", "plot_cue_weights_within_walk", "plot_distance_over_steps", "plot_equivalence",
     "plot_homing", "plot_homing_trajectories", "plot_mbon_heatmaps", "plot_mbon_traces", "plot_measures_vs_targets",

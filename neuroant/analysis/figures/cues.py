@@ -1,4 +1,9 @@
-"""Figures of the cue weights: within a walk, across walks, and two groups compared."""
+"""Figures of the cue weights: within a walk, across walks, and two groups compared.
+
+The cues, their labels and colours come from the records (``WalkRecord.cue_names``) or the
+walk table's weight columns, through the cue registry (:mod:`neuroant.brain.cues`): a new cue
+appears here without a change to this file.
+"""
 
 from __future__ import annotations
 
@@ -10,17 +15,22 @@ from matplotlib.patches import Patch
 
 from neuroant.analysis import measures as _m
 from neuroant.analysis.figures._draw import boxes
-from neuroant.analysis.figures.style import CUE_COLORS, CUE_COLUMNS, CUE_NAMES, GROUP_COLORS, figure, save, styled, walk_label
+from neuroant.analysis.figures.style import GROUP_COLORS, figure, save, styled, walk_label
+from neuroant.brain import cues as cue_registry
 from neuroant.analysis.measures import MeasureError
 from neuroant.sim.records import WalkRecord
 
 
-def _stacked(ax, x: np.ndarray, w: np.ndarray, width: float) -> None:
+def _cues_of_columns(columns: Sequence[str]) -> list:
+    by_column = {cue_registry.get(n).column: cue_registry.get(n) for n in cue_registry.registered()}
+    return [by_column[c] for c in columns]
+
+
+def _stacked(ax, x: np.ndarray, w: np.ndarray, width: float, cues: Sequence) -> None:
     bottom = np.zeros(x.shape[0])
-    for c in range(3):
+    for c, cue in enumerate(cues):
         v = np.nan_to_num(w[:, c])
-        ax.bar(x, v, width=width, bottom=bottom, color=CUE_COLORS[c], label=CUE_NAMES[c], edgecolor="white",
-               linewidth=0.4)
+        ax.bar(x, v, width=width, bottom=bottom, color=cue.colour, label=cue.label, edgecolor="white", linewidth=0.4)
         bottom += v
 
 
@@ -36,7 +46,7 @@ def plot_cue_weights_within_walk(record: WalkRecord, path: str | Path, n_bins: i
     centres = (cw.edges[:-1] + cw.edges[1:]) / 2
     fig = figure(3.6, 2.4)
     ax = fig.subplots()
-    _stacked(ax, centres, cw.mean_by_bin, width=0.9 / n_bins)
+    _stacked(ax, centres, cw.mean_by_bin, 0.9 / n_bins, [cue_registry.get(n) for n in record.cue_names])
     ax.set_xlim(0, 1)
     ax.set_ylim(0, 1)
     ax.set_xlabel("normalised step")
@@ -53,11 +63,12 @@ def plot_cue_weights_across_walks(rows: Sequence[dict], path: str | Path,
     walks = sorted({int(r["walk"]) for r in rows})
     if not walks:
         raise MeasureError("rows: empty")
-    w = np.array([[np.nanmean(_m.column(rows, c, wk).astype(float)) for c in CUE_COLUMNS] for wk in walks])
+    columns = _m.weight_columns(rows)
+    w = np.array([[np.nanmean(_m.column(rows, c, wk).astype(float)) for c in columns] for wk in walks])
     fig = figure(3.4, 2.4)
     ax = fig.subplots()
     x = np.arange(len(walks), dtype=float)
-    _stacked(ax, x, w, width=0.6)
+    _stacked(ax, x, w, 0.6, _cues_of_columns(columns))
     ax.set_xticks(x, [walk_label(walk_labels, wk - 1) for wk in walks])
     ax.set_ylim(0, 1)
     ax.set_ylabel("normalised cue weight")
@@ -84,14 +95,15 @@ def plot_vision_comparison(rows_a: Sequence[dict], rows_b: Sequence[dict], path:
         ax.set_xticks(x, [walk_label(walk_labels, wk - 1) for wk in walks])
         ax.set_ylabel(ylabel)
         ax.set_xlim(-0.6, len(walks) - 0.4)
-    xc = np.arange(3, dtype=float)
+    columns = _m.weight_columns(rows_a)
+    xc = np.arange(len(columns), dtype=float)
     for g, rows in enumerate((rows_a, rows_b)):
-        boxes(axes[2], [_m.column(rows, c).astype(float) for c in CUE_COLUMNS], xc + (g - 0.5) * 0.38,
+        boxes(axes[2], [_m.column(rows, c).astype(float) for c in columns], xc + (g - 0.5) * 0.38,
                GROUP_COLORS[g], width=0.32)
-    axes[2].set_xticks(xc, [n.split(" ")[0] for n in CUE_NAMES])
+    axes[2].set_xticks(xc, [cue.label.split(" ")[0] for cue in _cues_of_columns(columns)])
     axes[2].set_ylabel("mean normalised cue weight")
     axes[2].set_ylim(0, 1)
-    axes[2].set_xlim(-0.6, 2.6)
+    axes[2].set_xlim(-0.6, len(columns) - 0.4)
     fig.legend(handles=[Patch(color=GROUP_COLORS[g], alpha=0.5, label=labels[g]) for g in range(2)],
                loc="outside lower center", ncols=2, frameon=False)
     return save(fig, path)

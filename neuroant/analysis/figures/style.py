@@ -55,10 +55,7 @@ RATE_CMAP = "cividis"
 #: Ordered categories drawn from a map (weight ratios, walks in a cumulative plot).
 ORDERED_CMAP = "viridis"
 
-# The three cues, in the order of the records' weight columns.
-CUE_NAMES = ("odour (α′)", "PI (β′)", "vision (γ′)")
-CUE_COLORS = ("#e69f00", "#56b4e9", "#009e73")
-CUE_COLUMNS = ("alpha_odour", "beta_pi", "gamma_vision")
+# The cues' labels and colours are the cue registry's (neuroant.brain.cues).
 
 
 def styled(fn):
