@@ -27,7 +27,7 @@ from fit.baselines import BASELINES
 from fit.distributed import Group, init_from_env, shutdown
 from fit.objective import Objective
 from fit.params import FitParameters, expand_names
-from fit.settings import FitSettings
+from fit.settings import FitSettings, FitSettingsError
 from neuroant.analysis.report import atomic_write_json, atomic_write_text, write_csv
 from neuroant.analysis.targets import load_targets
 
@@ -75,10 +75,23 @@ def _save_checkpoint(path: Path, state: dict) -> None:
     os.replace(tmp, path)
 
 
+def _load_plain(path: Path) -> dict:
+    """A checkpoint of plain data (tensors, numbers, strings, lists, dicts): ``weights_only=True``
+    never runs code from a file someone handed over; anything else is refused, naming the file."""
+    try:
+        state = torch.load(path, weights_only=True)
+    except Exception as e:  # UnpicklingError for code, EOFError/RuntimeError for a truncated file
+        raise FitSettingsError(f"{path}: not a neuroant checkpoint of plain data ({type(e).__name__}); "
+                               f"delete it or choose another --out") from None
+    if not isinstance(state, dict):
+        raise FitSettingsError(f"{path}: not a neuroant checkpoint (a {type(state).__name__}, not a dict)")
+    return state
+
+
 def _resume_state(path: Path, settings: FitSettings) -> dict | None:
     if not path.is_file():
         return None
-    state = torch.load(path, weights_only=False)
+    state = _load_plain(path)
     saved = state["settings"]
     now = settings.to_dict()
     for k in _RESUME_KEYS:
@@ -194,7 +207,7 @@ def _run_baseline(settings: FitSettings, params: FitParameters, objective: Objec
     evaluations (cached in out/)."""
     path = out / f"baseline_{settings.baseline}.pt"
     if path.is_file():
-        saved = torch.load(path, weights_only=False)
+        saved = _load_plain(path)
         if saved.get("budget") == budget and saved.get("settings") == settings.to_dict():
             return saved["rows"]
     walls: list[float] = []
@@ -211,7 +224,8 @@ def _run_baseline(settings: FitSettings, params: FitParameters, objective: Objec
         r["wall_s"] = w
         r["values"] = [float(v) for v in params.values(torch.as_tensor(r["u"], dtype=torch.float64))]
     if group.is_main:
-        torch.save({"budget": budget, "settings": settings.to_dict(), "rows": rows}, path)
+        plain = [{k: (v.tolist() if isinstance(v, (np.ndarray, np.generic)) else v) for k, v in r.items()} for r in rows]
+        torch.save({"budget": budget, "settings": settings.to_dict(), "rows": plain}, path)
     return rows
 
 

@@ -304,6 +304,29 @@ def test_settings_and_cli(tmp_path, capsys):
     assert rc == 2 and "missing column" in capsys.readouterr().err
 
 
+class _Exploit:
+    """A pickle that would create a marker file when unpickled with weights_only=False."""
+
+    def __init__(self, marker: Path) -> None:
+        self.marker = marker
+
+    def __reduce__(self):
+        return (Path.touch, (self.marker,))
+
+
+@pytest.mark.parametrize("name", ["checkpoint.pt", "baseline_cmaes.pt"])
+def test_a_crafted_checkpoint_never_runs(tmp_path, name):
+    """A run folder is data: a malicious checkpoint or cached baseline is refused, and nothing runs."""
+    out, marker = tmp_path / "out", tmp_path / "pwned"
+    out.mkdir()
+    torch.save({"settings": _Exploit(marker), "budget": _Exploit(marker)}, out / name)
+    settings = FitSettings(params=["D_1"], agents=2, steps=1, walks=1, eval_agents=0, baseline="cmaes",
+                           model=_model(walks={"n_walks": 1, "first_planned_steps": 12}))  # fmt: skip
+    with pytest.raises(FitSettingsError, match="plain data"):
+        run_fit(settings, out, eye=SyntheticEye(), resume=True, progress=False, group=Group())
+    assert not marker.exists()
+
+
 if __name__ == "__main__":  # the torchrun worker
     torch.set_num_threads(1)
     run_fit(_dist_settings(), sys.argv[1], eye=SyntheticEye(), progress=False)
