@@ -6,12 +6,19 @@ familiarity-driven offset rotates into the Learning Vector that steers the ant.
 
 Sub-packages follow the architecture:
 
-- :mod:`neuroant.world`    -- 3D triangle worlds: loaders, the procedural default world.
-- :mod:`neuroant.vision`   -- batched panoramic sky-mask renderer and Zernike-moment encoder.
-- :mod:`neuroant.brain`    -- mushroom body, lateral horn, central complex, Learning-Vector layer.
-- :mod:`neuroant.sim`      -- batched learning walks and homing tests.
-- :mod:`neuroant.analysis` -- measures, statistics, figures and reports.
-- :mod:`neuroant.config`   -- typed configuration dataclasses with the spec's defaults.
+Data flows one way (nothing imports from a layer above it):
+
+- :mod:`neuroant.world`       -- 3D triangle worlds: one loader, the procedural default world.
+- :mod:`neuroant.vision`      -- batched panoramic sky-mask renderer, Zernike-moment encoder, and
+  :class:`~neuroant.vision.WorldView` (what agents see of a world).
+- :mod:`neuroant.brain`       -- mushroom body, lateral horn, central complex, Learning-Vector layer,
+  and the cue registry (:mod:`neuroant.brain.cues`).
+- :mod:`neuroant.sim`         -- one walk engine (sense, step, driver) with policies for learning
+  walks, fitting, homing tests and replays.
+- :mod:`neuroant.analysis`    -- measures, statistics, figures and reports.
+- :mod:`neuroant.experiments` -- experiments on one runner (``reproduce``, the ring test).
+- :mod:`neuroant.config`      -- typed model configuration with the spec's defaults.
+- :mod:`neuroant.errors`      -- :class:`~neuroant.errors.NeuroantError`, the base of every error.
 """
 
 __version__ = "0.1.0"

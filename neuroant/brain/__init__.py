@@ -5,7 +5,9 @@
 - :class:`PathIntegrator`, :class:`RingAttractor` (``central_complex``) -- the home vector, and the
   CX ring attractor of the paper's neural hypothesis.
 - :class:`LearningVector` (``learning_vector``) -- cue weights, Homing Vector, offset maps and the
-  Learning Vector.
+  Learning Vector, over the ``C`` cues it fuses.
+- :mod:`~neuroant.brain.cues` -- the cue registry: each cue's name, its brain module's reading
+  (familiarity, direction), its weight rule and offset map.
 
 Each is a thin ``nn.Module`` over pure functions of the same module, batched over agents ``(B, ...)``.
 """

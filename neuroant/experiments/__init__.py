@@ -3,4 +3,8 @@
 - :mod:`neuroant.experiments.runner`  -- stage store, fingerprints, world/eye factory, progress, outputs.
 - :mod:`neuroant.experiments.config`  -- :class:`ExperimentConfig`, presets and overlays (``configs/``).
 - :mod:`neuroant.experiments.reproduce` -- the paper's experiments (``neuroant reproduce``).
+
+**A new experiment** is one module here (its stages as functions of the runner, then analysis,
+figures and report) and one TOML in ``configs/``; the CLI registers it as a subcommand. A preset
+declares what it runs (``[experiment] stages = [...]``); no code branches on a preset's name.
 """
