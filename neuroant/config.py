@@ -141,6 +141,12 @@ class LearningVectorConfig:
     )
     fitted: list = _f([], "names of the constants above registered as nn.Parameter (fitted); the rest are buffers")
     cues: list = _f(["odour", "pi", "vision"], "the cues fused, by name in the cue registry (neuroant.brain.cues), in this order")
+    homing_weight: str = _f(
+        "one",
+        "the fallback (PI) weight in the homing phase: 'one' (the spec: beta = 1) or 'rule' (beta keeps its rule, "
+        "max(base - alpha - gamma, 0); only the offset switches off), the reading of the paper's walk-2 weights",
+        choices=("one", "rule"),
+    )
 
 
 # --------------------------------------------------------------------------------------------

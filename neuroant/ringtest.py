@@ -88,7 +88,12 @@ from neuroant.brain import MushroomBody
 from neuroant.brain.central_complex import wrap_angle  # noqa: F401 (re-exported)
 from neuroant.config import ModelConfig
 from neuroant.errors import NeuroantError
-from neuroant.experiments.config import ExperimentConfig, load_config_file, load_overlay, load_preset
+from neuroant.experiments.config import (
+    ExperimentConfig,
+    load_config_file,
+    load_overlay,
+    load_preset,
+)
 from neuroant.experiments.runner import StageStore
 from neuroant.sim.homing import HomingResult, homing_test
 from neuroant.sim.replay import StepReplay, replay_walk, replay_walks  # noqa: F401 (re-exported)

@@ -14,10 +14,9 @@ the degenerate cases the libraries do not (NaN pairs, zero spread) and returns t
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-
-import math
 
 import numpy as np
 import torch

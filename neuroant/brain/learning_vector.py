@@ -5,7 +5,8 @@ Per agent (all ``(B,)``), with olfaction O, path integration PI and vision V:
 - weights ``alpha = weight_o_gain F_O``, ``gamma = weight_v_gain F_V``,
   ``beta = max(weight_pi_base - alpha - gamma, 0)``; in the **homing phase** ``beta = 1`` and the
   offset is off (``A_c = 0``), while ``alpha`` and ``gamma`` keep their values (the spec names only
-  beta and A_c), so the homing direction still fuses all three cues;
+  beta and A_c), so the homing direction still fuses all three cues (``homing_weight='rule'``:
+  beta keeps its rule in the homing phase too, and only the offset switches off);
 - Homing Vector ``H = alpha u(theta_O) + beta u(theta_PI) + gamma u(theta_V)``, ``u(a) = (cos a,
   sin a)``, un-normalised weights; ``theta_H = atan2(H)``;
 - offsets: ``L_O = scale_o F_O``; ``L_PI = max(scale_pi - scale_pi pi_slope r / D_k, 0)``;
@@ -68,7 +69,10 @@ class LVInputs(NamedTuple):
     ``(B,)``; ``homing (B,)`` bool, the walk's homing phase (the fallback cue takes weight 1, the
     offset is off); ``cue_on (B, C)`` bool, False for a cue the agent cannot use (its weight is 0:
     the displaced agent's PI in the homing test); ``offset_on (B,)`` bool, False to switch the
-    offset off outside the homing phase. Build them with :meth:`LearningVector.inputs`.
+    offset off outside the homing phase; ``direction_on (B, C)`` bool, False where a cue points
+    nowhere this step (every visual probe equally novel, as in a world without objects): it
+    adds no vector to H, while its weight still counts in the normalisation and the offset.
+    Build them with :meth:`LearningVector.inputs`.
     """
 
     familiarity: torch.Tensor
@@ -79,6 +83,7 @@ class LVInputs(NamedTuple):
     homing: torch.Tensor
     cue_on: torch.Tensor
     offset_on: torch.Tensor
+    direction_on: torch.Tensor
 
 
 class LVOutput(NamedTuple):
@@ -166,11 +171,13 @@ def offset_pi(
 
 def cue_weights(
     familiarity: torch.Tensor, cues, lv, homing: torch.Tensor, cue_on: torch.Tensor, tau: float = 0.0,
+    homing_weight: str = "one",
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Raw weights ``(B, C)`` by each cue's rule, and the normalised ones.
 
     The fallback cue (PI) gets ``max(rule - sum of the others, 0)`` (the others subtracted in cue
-    order), and 1 in the homing phase; cues with ``cue_on (B, C)`` False weigh 0.
+    order), and in the homing phase 1 (``homing_weight='one'``, the spec) or its rule still
+    (``'rule'``); cues with ``cue_on (B, C)`` False weigh 0.
     """
     raw = [None if c.fallback else c.weight(familiarity[:, i], lv) for i, c in enumerate(cues)]
     for i, c in enumerate(cues):
@@ -180,7 +187,7 @@ def cue_weights(
                 if w is not None:
                     rest = rest - w
             w_fb = _relu(rest, tau)
-            raw[i] = torch.where(homing, torch.ones_like(w_fb), w_fb)
+            raw[i] = torch.where(homing, torch.ones_like(w_fb), w_fb) if homing_weight == "one" else w_fb
     w = torch.stack([torch.as_tensor(v, dtype=familiarity.dtype).expand(familiarity.shape[0]) for v in raw], dim=-1)
     w = torch.where(cue_on, w, torch.zeros_like(w))
     total = w.sum(dim=-1, keepdim=True)
@@ -284,7 +291,7 @@ class LearningVector(nn.Module):
 
     def inputs(self, cues: dict, r_mbon: torch.Tensor, r_pi_m: torch.Tensor, d_k_m: torch.Tensor,
                homing: torch.Tensor, cue_on: torch.Tensor | None = None,
-               offset_on: torch.Tensor | None = None) -> LVInputs:
+               offset_on: torch.Tensor | None = None, direction_on: torch.Tensor | None = None) -> LVInputs:
         """:class:`LVInputs` from ``cues``: name -> ``(familiarity (B,), direction_rad (B,))``, stacked
         in the layer's cue order (every cue of the layer must be given)."""
         missing = [n for n in self.cue_names if n not in cues]
@@ -295,7 +302,8 @@ class LearningVector(nn.Module):
         ang = torch.stack([torch.as_tensor(cues[n][1], dtype=r_mbon.dtype).expand(B) for n in self.cue_names], dim=-1)
         on = torch.ones(B, len(self.cues), dtype=torch.bool) if cue_on is None else cue_on
         off_on = torch.ones(B, dtype=torch.bool) if offset_on is None else offset_on
-        return LVInputs(fam, ang, r_mbon, r_pi_m, d_k_m, homing, on, off_on)
+        dir_on = torch.ones(B, len(self.cues), dtype=torch.bool) if direction_on is None else direction_on
+        return LVInputs(fam, ang, r_mbon, r_pi_m, d_k_m, homing, on, off_on, dir_on)
 
     # ---- state ------------------------------------------------------------------------------
     def init_state(self, batch: int, dtype: torch.dtype | None = None, device=None) -> LVState:
@@ -327,10 +335,10 @@ class LearningVector(nn.Module):
             raise LearningVectorError(f"inputs must be LVInputs, got {type(x).__name__}")
         B, C = state.window.shape[0], len(self.cues)
         for name, v in x._asdict().items():
-            shape = (B, C) if name in ("familiarity", "direction_rad", "cue_on") else (B,)
+            shape = (B, C) if name in ("familiarity", "direction_rad", "cue_on", "direction_on") else (B,)
             if not isinstance(v, torch.Tensor) or tuple(v.shape) != shape:
                 raise LearningVectorError(f"inputs.{name} must be a {shape} tensor, got {tuple(getattr(v, 'shape', ()))}")
-            if name in ("homing", "cue_on", "offset_on"):
+            if name in ("homing", "cue_on", "offset_on", "direction_on"):
                 if v.dtype != torch.bool:
                     raise LearningVectorError(f"inputs.{name} must be bool, got {v.dtype}")
             elif not v.is_floating_point():
@@ -347,19 +355,20 @@ class LearningVector(nn.Module):
         if check:
             self._check(state, inputs)
         x, tau = inputs, self.tau
-        w, w_norm = cue_weights(x.familiarity, self.cues, self, x.homing, x.cue_on, tau)
+        w, w_norm = cue_weights(x.familiarity, self.cues, self, x.homing, x.cue_on, tau, self.config.homing_weight)
         offsets = torch.stack([c.offset(x, i, self, state) for i, c in enumerate(self.cues)], dim=-1)
         L = combined_offset(w_norm, offsets, x.homing | ~x.offset_on, self.cap, tau)
         shift = self.rotation_sign * L
         angles = x.direction_rad
         bump = None
+        w_dir = torch.where(x.direction_on, w, torch.zeros_like(w))  # a cue pointing nowhere adds no vector
         if self.ring is None:
-            H = (w[..., None] * _unit(angles)).sum(dim=-2)
+            H = (w_dir[..., None] * _unit(angles)).sum(dim=-2)
             theta_h = torch.atan2(H[:, 1], H[:, 0])
             theta_lv = wrap_angle(theta_h + shift)
         else:
             B = w.shape[0]
-            out = self.ring(torch.cat([angles, angles]), torch.cat([w, w]), torch.cat([torch.zeros_like(shift), shift]))
+            out = self.ring(torch.cat([angles, angles]), torch.cat([w_dir, w_dir]), torch.cat([torch.zeros_like(shift), shift]))
             theta_h, theta_lv = out.angle_rad[:B], out.angle_rad[B:]
             H = out.length[:B, None] * _unit(theta_h)
             bump = out.activity[:B]

@@ -13,6 +13,7 @@ import numpy as np
 from neuroant.analysis import measures as ms
 from neuroant.analysis.statistics import pairwise_paired
 from neuroant.analysis.targets import load_targets
+from neuroant.experiments.against_paper import audit_metrics
 from neuroant.experiments.reproduce import WALK_LABELS, Preset, Setup, _records
 from neuroant.sim.homing import HomingResult
 
@@ -130,10 +131,12 @@ def analyse(setup: Setup) -> dict:
                                "world": setup.world_spec or "default", "presets": {}}
     walk_rows: list[dict] = []
     homing_rows: list[dict] = []
+    walked: dict[str, list] = {}
     for p in setup.presets.values():
         if "walks" not in p.experiment.stages:
             continue
         recs = _records(runner.load(f"walks-{p.name}"))
+        walked[p.name] = recs
         rows = ms.walk_table(recs)
         for r in rows:
             r["preset"] = p.name
@@ -162,4 +165,5 @@ def analyse(setup: Setup) -> dict:
                 k: {"normal": float(np.mean(ms.column(a, k))), "reduced": float(np.mean(ms.column(b, k)))}
                 for k in VISION_KEYS + tuple(k for k in a[0] if k in _weight_columns())
             }
+    metrics["audit"] = audit_metrics(walked, {n: setup.presets[n].model for n in walked})
     return {"metrics": metrics, "walk_rows": walk_rows, "homing_rows": homing_rows}

@@ -13,6 +13,7 @@ from neuroant.analysis import figures as fig
 from neuroant.analysis import measures as ms
 from neuroant.analysis.report import Markdown
 from neuroant.analysis.targets import load_targets
+from neuroant.experiments.against_paper import write_section
 from neuroant.experiments.reproduce import WALK_LABELS, Preset, Setup, _records
 from neuroant.experiments.reproduce_analysis import control_of, homing_table
 from neuroant.sim.homing import HomingResult
@@ -159,4 +160,5 @@ def report(setup: Setup, analysis: dict, figs: dict[str, str], wall_s: float) ->
         for key in figs:
             if key.startswith("rotation_after_"):
                 md.image(setup.out_dir / figs[key], key)
+    write_section(md, m)
     return md.write(setup.out_dir / "report.md")

@@ -39,6 +39,7 @@ from neuroant.brain.learning_vector import LVInputs
 from neuroant.config import ModelConfig
 from neuroant.sim import random as rng
 from neuroant.sim.driver import run
+from neuroant.sim.policies import percept_directions
 from neuroant.sim.records import STEP_DONE, STEP_LV, SimError
 from neuroant.sim.state import Plan, Senses, StepOutput, WalkState
 from neuroant.sim.step import wrap_angle
@@ -139,7 +140,7 @@ class HomingPolicy:
         B = plan.active.shape[0]
         cue_on = torch.tensor([c.name != "pi" for c in lv.cues]).expand(B, -1)
         x = LVInputs(percept.familiarity, percept.direction_rad, percept.r_mbon, percept.r_pi_m, self.d_k,
-                     plan.homing, cue_on, torch.zeros(B, dtype=torch.bool))  # fmt: skip
+                     plan.homing, cue_on, torch.zeros(B, dtype=torch.bool), percept_directions(percept))  # fmt: skip
         return StepOutput(lv(lv_state, x, check=False), {})
 
     def turn(self, state: WalkState, plan: Plan, out, t: int) -> torch.Tensor:

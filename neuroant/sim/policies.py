@@ -68,6 +68,13 @@ def _ones(B: int) -> torch.Tensor:
     return torch.ones(B, dtype=torch.bool)
 
 
+def percept_directions(percept) -> torch.Tensor:
+    """The percept's ``direction_on (B, C)``, all True where it has none."""
+    if percept.direction_on is not None:
+        return percept.direction_on
+    return torch.ones(percept.familiarity.shape, dtype=torch.bool)
+
+
 class LearningWalk:
     """Walk ``walk`` (0-based) of ``B = keys.shape[0]`` agents, the spec's exact forward pass.
 
@@ -136,7 +143,7 @@ class LearningWalk:
         B = homing.shape[0]
         on = torch.ones(B, len(lv.cues), dtype=torch.bool)
         return LVInputs(percept.familiarity, percept.direction_rad, percept.r_mbon, percept.r_pi_m, self.d_k, homing,
-                        on, _ones(B))  # fmt: skip
+                        on, _ones(B), percept_directions(percept))  # fmt: skip
 
     def fuse(self, lv, lv_state, percept, plan: Plan, t: int) -> StepOutput:
         return StepOutput(lv(lv_state, self.lv_inputs(lv, percept, plan.homing), check=False), {})

@@ -5,7 +5,10 @@ read; pirouetting agents then learn it (so the novelty used for this step's weig
 before learning, spec section 5); the probes of agents taking a Learning-Vector step are read
 after learning and give theta_V, the probe direction of lowest novelty; then each cue of the
 Learning-Vector layer reports its familiarity and direction. Views and probes are rendered in
-one call of the eye.
+one call of the eye. Where every probe of an agent is equally novel (a world without objects),
+vision has no direction: the spec's "lowest novelty" picks none, so the percept marks it
+(``direction_on``) instead of letting the first probe's direction (east) stand in for it; a tie
+between some of the probes keeps the first of the tied directions.
 
 A batch may hold several walkers per mushroom-body agent (the homing test releases each agent
 from 64 points): ``B = n_agents x W``, agent-major, and the MB reads each agent's ``W x V``
@@ -85,6 +88,7 @@ def sense(brain, eye, state: WalkState, plan: Plan, senses: Senses, sigma_m: tor
     if bool(plan.learn.any()):
         mb.learn(r_vpn.detach(), plan.learn)
     theta_v = torch.zeros(B, dtype=dt)
+    aimless = torch.zeros(B, dtype=torch.bool)  # every probe equally novel: vision points nowhere
     if li.shape[0]:
         with torch.set_grad_enabled(grad):
             r_vpn_p = torch.zeros(B, V, n_vpn, dtype=mb_dt).index_put((li,), amp[idx.shape[0]:].view(-1, V, n_vpn))
@@ -96,14 +100,22 @@ def sense(brain, eye, state: WalkState, plan: Plan, senses: Senses, sigma_m: tor
             signal = signal.view(B, len(senses.probe_distances_m), -1).sum(1)
             ang_all = torch.zeros(B, ang.shape[1], dtype=dt).index_put((li,), ang)
             theta_v = _theta_v(signal, ang_all, senses, grad).to(dt)
+            s = signal.detach()
+            aimless = plan.probe & (s.amax(1) == s.amin(1))
     theta_pi, r_pi = brain.pi.decode(state.pi, true_xy_m=xy)
     ctx = CueContext(xy_m=xy, heading_rad=heading, sigma_m=sigma_m, brain=brain,
                      visual=(mb.familiarity(r_mbon).to(dt), theta_v), pi=(theta_pi.to(dt), r_pi.to(dt)),
                      odour_surrogate=senses.odour_surrogate)  # fmt: skip
     readings = [cue.sense(ctx) for cue in brain.lv.cues]
+    names = brain.lv.cue_names
+    direction_on = None
+    if bool(aimless.any()) and "vision" in names:
+        direction_on = torch.ones(B, len(names), dtype=torch.bool)
+        direction_on[:, names.index("vision")] = ~aimless
     return Percept(
         r_mbon=r_mbon,
         familiarity=torch.stack([f.to(dt).expand(B) for f, _ in readings], dim=-1),
         direction_rad=torch.stack([a.to(dt).expand(B) for _, a in readings], dim=-1),
         r_pi_m=r_pi.to(dt),
+        direction_on=direction_on,
     )

@@ -63,13 +63,15 @@ class Percept(NamedTuple):
 
     ``r_mbon (B,)`` novelty of the view at the agent (read before this step's learning);
     ``familiarity (B, C)`` and ``direction_rad (B, C)`` per cue, in the layer's cue order;
-    ``r_pi_m (B,)`` the home vector's length.
+    ``r_pi_m (B,)`` the home vector's length; ``direction_on (B, C)`` bool, False where a cue
+    points nowhere (every visual probe equally novel), or None (every cue points somewhere).
     """
 
     r_mbon: torch.Tensor
     familiarity: torch.Tensor
     direction_rad: torch.Tensor
     r_pi_m: torch.Tensor
+    direction_on: torch.Tensor | None = None
 
 
 @dataclass(frozen=True)

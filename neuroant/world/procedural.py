@@ -64,7 +64,6 @@ import torch
 from neuroant.world.world import World, WorldError
 
 
-
 def _frozen(values) -> np.ndarray:
     """A read-only array (module constants must not be mutable)."""
     a = np.array(values)

@@ -17,7 +17,11 @@ from neuroant.analysis.figures.cues import (
     plot_cue_weights_within_walk,
     plot_vision_comparison,
 )
-from neuroant.analysis.figures.homing import plot_homing_trajectories, plot_success_by_stage, plot_success_grid
+from neuroant.analysis.figures.homing import (
+    plot_homing_trajectories,
+    plot_success_by_stage,
+    plot_success_grid,
+)
 from neuroant.analysis.figures.ring import (
     plot_equivalence,
     plot_homing,

@@ -15,9 +15,15 @@ from matplotlib.patches import Patch
 
 from neuroant.analysis import measures as _m
 from neuroant.analysis.figures._draw import boxes
-from neuroant.analysis.figures.style import GROUP_COLORS, figure, save, styled, walk_label
-from neuroant.brain import cues as cue_registry
+from neuroant.analysis.figures.style import (
+    GROUP_COLORS,
+    figure,
+    save,
+    styled,
+    walk_label,
+)
 from neuroant.analysis.measures import MeasureError
+from neuroant.brain import cues as cue_registry
 from neuroant.sim.records import WalkRecord
 
 

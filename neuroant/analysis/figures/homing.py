@@ -11,7 +11,15 @@ from matplotlib.patches import Circle
 
 from neuroant.analysis import measures as _m
 from neuroant.analysis.figures._draw import finite, nest, spread
-from neuroant.analysis.figures.style import GOOD, NEUTRAL, RATE_CMAP, figure, save, styled, walk_color
+from neuroant.analysis.figures.style import (
+    GOOD,
+    NEUTRAL,
+    RATE_CMAP,
+    figure,
+    save,
+    styled,
+    walk_color,
+)
 from neuroant.analysis.measures import HomingSuccess, MeasureError
 from neuroant.analysis.statistics import pairwise_paired
 from neuroant.sim.records import WalkRecord

@@ -16,8 +16,22 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
 from neuroant.analysis import measures as _m
-from neuroant.analysis.figures._draw import boxes, check_records, finite, mean_band, nest
-from neuroant.analysis.figures.style import MAP_CMAP, OKABE_ITO, figure, save, styled, walk_color, walk_label
+from neuroant.analysis.figures._draw import (
+    boxes,
+    check_records,
+    finite,
+    mean_band,
+    nest,
+)
+from neuroant.analysis.figures.style import (
+    MAP_CMAP,
+    OKABE_ITO,
+    figure,
+    save,
+    styled,
+    walk_color,
+    walk_label,
+)
 from neuroant.analysis.measures import HeatMap, MeasureError
 from neuroant.analysis.targets import Targets
 from neuroant.sim.records import STEP_PIROUETTE, WalkRecord
