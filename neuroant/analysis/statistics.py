@@ -7,6 +7,7 @@ the degenerate cases the libraries do not (NaN pairs, zero spread) and returns t
   Cohen's d_z, or a Wilcoxon signed-rank test with r = Z / sqrt(N).
 - :func:`pairwise_paired`: the same between every pair (or chosen pairs) of k conditions.
 - :func:`tost_paired`, :func:`tost_independent`: two one-sided tests against +/- margin.
+- :func:`holm`: Holm-adjusted p-values over a family; :func:`describe`: n, median and quartiles.
 - :func:`bootstrap_ci`: percentile bootstrap with an explicit ``numpy.random.Generator``.
 - :func:`power_t_test`, :func:`required_sample_size`: power and sample size of a two-sided t-test.
 - :func:`equivalence_rows`, :func:`prediction_row`: a two-model comparison's table rows.
@@ -170,6 +171,26 @@ def pairwise_paired(
         out.append({"i": i, "j": j, "label_i": labels[i], "label_j": labels[j], "result": r,
                     "p_adj": float(pa), "stars": stars(pa, alpha)})
     return out
+
+
+def holm(p) -> np.ndarray:
+    """Holm-Bonferroni adjusted p-values (statsmodels); NaN (untested) entries stay NaN, outside the family."""
+    p = np.asarray(p, dtype=np.float64).reshape(-1)
+    out = p.copy()
+    fin = np.isfinite(p)
+    if fin.any():
+        out[fin] = multipletests(p[fin], method="holm")[1]
+    return out
+
+
+def describe(x) -> dict:
+    """``{"n", "median", "q1", "q3"}`` of the finite values of ``x`` (NaN statistics when there are none)."""
+    v = _vec(np.asarray(x, dtype=np.float64).reshape(-1), "x")
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return {"n": 0, "median": float("nan"), "q1": float("nan"), "q3": float("nan")}
+    q1, med, q3 = np.percentile(v, [25, 50, 75])
+    return {"n": int(v.size), "median": float(med), "q1": float(q1), "q3": float(q3)}
 
 
 @dataclass(frozen=True)

@@ -118,6 +118,17 @@ class Targets:
             out[walk] = float(((v >= lo) & (v <= hi)).mean())
         return out
 
+    def placeholders(self, word: str = "placeholder") -> list[TargetEntry]:
+        """The entries whose numbers are (or rest on) placeholders: ``word`` in their ``source`` or
+        ``note``, or in those of a row they are relative to (a factor on a placeholder sd is one too)."""
+
+        def marked(e: TargetEntry) -> bool:
+            if word.lower() in f"{e.source} {e.note}".lower():
+                return True
+            return e.relative_to is not None and marked(self.entries[(e.relative_to, e.statistic)])
+
+        return [e for e in self.entries.values() if marked(e)]
+
     def rows(self) -> list[dict]:
         """The resolved targets as report rows (walk, statistic, mean, sd, lo, hi, source, note)."""
         return [

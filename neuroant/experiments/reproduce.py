@@ -270,7 +270,8 @@ def reproduce(
     config_path: str | Path | None = None,
     progress: bool = True,
 ) -> dict:
-    """Run the experiments and write ``figures/``, ``metrics.json``, ``walks.csv``, ``homing.csv``, ``report.md``.
+    """Run the experiments and write ``figures/``, ``metrics.json``, ``walks.csv``, ``homing.csv``, ``report.md``,
+    ``trajectories.csv.gz`` (``.parquet`` with pyarrow) and ``agents/<preset>.safetensors`` (+ ``.json``).
 
     Args:
         world: a world file, 'default' or 'empty'; None: each preset's ``experiment.world``.
@@ -282,6 +283,7 @@ def reproduce(
 
     Returns the metrics dict (also in ``metrics.json``).
     """
+    from neuroant.experiments.outputs import write_agent_files, write_trajectories_table
     from neuroant.experiments.reproduce_analysis import HOMING_COLUMNS, analyse
     from neuroant.experiments.reproduce_report import figures, report
 
@@ -295,14 +297,16 @@ def reproduce(
     runner.write_csv("walks.csv", analysis["walk_rows"])
     runner.write_csv("homing.csv", analysis["homing_rows"], columns=HOMING_COLUMNS)
     bar.update(1)
+    files = {"trajectories": write_trajectories_table(setup), **write_agent_files(setup)}
     figs = figures(setup, analysis)
     bar.update(1)
     wall = time.perf_counter() - t0
     metrics = analysis["metrics"]
     metrics["figures"] = figs
+    metrics["files"] = files
     metrics["wall_time_s"] = wall
     runner.write_json("metrics.json", metrics)
-    report(setup, analysis, figs, wall)
+    report(setup, analysis, figs, wall, files)
     bar.update(1)
     bar.close()
     return metrics

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from neuroant.analysis import measures as ms
-from neuroant.analysis.statistics import pairwise_paired
+from neuroant.analysis.statistics import describe, holm, paired_comparison, pairwise_paired, stars
 from neuroant.analysis.targets import load_targets
 from neuroant.experiments.reproduce import WALK_LABELS, Preset, Setup, _records
 from neuroant.sim.homing import HomingResult
@@ -35,13 +35,47 @@ def _medians(rows: list[dict], keys: tuple[str, ...]) -> list[dict]:
     return [{"walk": w, **{k: float(np.median(ms.column(rows, k, w))) for k in keys}} for w in walks]
 
 
+def _summary(rows: list[dict], keys: tuple[str, ...]) -> dict[str, list[dict]]:
+    """Per measure and walk: n, median and quartiles over agents (the report's uncertainty)."""
+    walks = sorted({r["walk"] for r in rows})
+    return {k: [{"walk": w, **describe(ms.column(rows, k, w))} for w in walks] for k in keys}
+
+
 def _paired_table(samples: np.ndarray, labels: list[str]) -> list[dict]:
+    """Every pair of stages; Holm over the pairs (``p_holm``), stars from the corrected p."""
     out = []
-    for p in pairwise_paired(samples, labels=labels):
+    for p in pairwise_paired(samples, labels=labels, p_adjust="holm"):
         r = p["result"]
         out.append({"pair": f"{p['label_i']} vs {p['label_j']}", "test": r.test, "statistic": r.statistic,
-                    "p": r.p, "effect": r.effect_name, "effect_size": r.effect, "n": r.n, "note": r.note})
+                    "p": r.p, "effect": r.effect_name, "effect_size": r.effect, "n": r.n, "note": r.note,
+                    "p_holm": p["p_adj"], "stars": p["stars"]})
     return out
+
+
+def paired_row(measure: str, a, b, names: tuple[str, str]) -> dict:
+    """One measure compared between paired samples ``a``, ``b`` (agent i = the same seed in both)."""
+    r = paired_comparison(a, b)
+    da, db = describe(a), describe(b)
+    row: dict[str, Any] = {"measure": measure, "n": r.n}
+    for name, d in zip(names, (da, db)):
+        row.update({f"{name}_median": d["median"], f"{name}_q1": d["q1"], f"{name}_q3": d["q3"]})
+    row.update({"test": r.test, "statistic": r.statistic, "p": r.p, "effect": r.effect_name,
+                "effect_size": r.effect, "mean_diff": r.mean_diff, "note": r.note})
+    return row
+
+
+def holm_rows(rows: list[dict]) -> list[dict]:
+    """Add ``p_holm`` (Holm over ``rows``, one family) and ``stars`` (from it) to each row."""
+    for r, pa in zip(rows, holm([r["p"] for r in rows])):
+        r["p_holm"], r["stars"] = float(pa), stars(pa)
+    return rows
+
+
+def _per_agent(rows: list[dict], key: str, walk: int | None = None) -> np.ndarray:
+    """``key`` per agent (mean over the walks, or of ``walk``), in agent order: the pairing index."""
+    agents = sorted({r["agent"] for r in rows})
+    return np.array([np.mean([r[key] for r in rows if r["agent"] == a and (walk is None or r["walk"] == walk)])
+                     for a in agents])
 
 
 def homing_table(h: HomingResult, near_max_m: float) -> ms.HomingSuccess:
@@ -50,9 +84,32 @@ def homing_table(h: HomingResult, near_max_m: float) -> ms.HomingSuccess:
                                    far_m=(near_max_m + 1e-9, float("inf")))
 
 
+def _span(d: list[float]) -> str:
+    return f"{d[0]:g} m" if len(d) == 1 else f"{d[0]:g}–{d[-1]:g} m"
+
+
+def homing_bands(hc) -> dict[str, dict]:
+    """Per band (near, far, all): the release distances this run used, its label (derived from
+    them, never a fixed "5–8 m") and the distances the step budget cannot reach.
+
+    A release farther than ``max_steps x step_m`` cannot home even on a straight path: its 0%
+    says nothing about the agent, so the report labels it unreachable instead.
+    """
+    d = sorted({float(x) for x in hc.distances_m})
+    reach = hc.max_steps * hc.step_m
+    near = [x for x in d if x <= hc.near_max_m + 1e-9]
+    out = {}
+    for band, ds in (("near", near), ("far", [x for x in d if x not in near]), ("all", d)):
+        far_off = [x for x in ds if x > reach + 1e-9]
+        out[band] = {"distances_m": ds, "label": f"{band} ({_span(ds)})" if ds else band, "unreachable_m": far_off,
+                     "reachable": bool(ds) and len(far_off) < len(ds)}
+    return out
+
+
 def _walk_metrics(rows: list[dict], targets, cue_columns: list[str]) -> dict[str, Any]:
     """Medians per walk, the fraction inside the biological ranges, and the growth checks."""
-    pm: dict[str, Any] = {"medians": _medians(rows, MEDIAN_KEYS + tuple(cue_columns))}
+    pm: dict[str, Any] = {"medians": _medians(rows, MEDIAN_KEYS + tuple(cue_columns)),
+                          "summary": _summary(rows, MEDIAN_KEYS + tuple(cue_columns))}
     inside = {}
     for stat in ("max_distance_m", "area_m2"):
         walks = [w for w in sorted({r["walk"] for r in rows}) if w in targets.walks(stat)]
@@ -74,9 +131,13 @@ def _homing(p: Preset, h: HomingResult) -> tuple[dict, list[dict]]:
     """``metrics.presets.<p>.homing`` and the ``homing.csv`` rows (agent x stage x release)."""
     table = homing_table(h, p.model.homing.near_max_m)
     labels = [f"after {WALK_LABELS[s]}" for s in range(table.all.shape[1])]
+    bands = ("near", "far", "all")
     out = {
-        "success_mean": {band: [float(v) for v in np.nanmean(getattr(table, band), 0)] for band in ("near", "far", "all")},
-        "stats": {band: _paired_table(getattr(table, band), labels) for band in ("near", "far", "all")},
+        "success_mean": {band: [float(v) for v in np.nanmean(getattr(table, band), 0)] for band in bands},
+        "stats": {band: _paired_table(getattr(table, band), labels) for band in bands},
+        "success_summary": {band: [describe(getattr(table, band)[:, s]) for s in range(len(labels))] for band in bands},
+        "bands": homing_bands(p.model.homing),
+        "reach_m": p.model.homing.max_steps * p.model.homing.step_m,
     }
     rows = []
     A, S, R = h.success.shape
@@ -109,12 +170,26 @@ def _rotation(payload: dict) -> dict:
             "max_distance_rotated_m": float(np.median(ms.column(r_rows, "max_distance_m", k + 1))),
             "area_control_m2": float(np.median(ms.column(c_rows, "area_m2", k + 1))),
             "area_rotated_m2": float(np.median(ms.column(r_rows, "area_m2", k + 1))),
+            # same seeds: agent i of the control and of the rotated world are a pair
+            "tests": [paired_row("inward_index", ms.inward_index(recs[k]), ms.inward_index(ctrl[k]), ("rotated", "control")),
+                      *(paired_row(key, _per_agent(r_rows, key, k + 1), _per_agent(c_rows, key, k + 1),
+                                   ("rotated", "control")) for key in ("max_distance_m", "area_m2"))],
         }
+    holm_rows([t for c in res["conditions"].values() for t in c["tests"]])  # one family: the whole table
     return res
 
 
 def _lean(recs, wind_rad: float) -> dict[str, float]:
     return {str(k + 1): float(np.mean(ms.downwind_lean_m(r, wind_rad))) for k, r in enumerate(recs)}
+
+
+def _vision(a: list[dict], b: list[dict]) -> dict[str, dict]:
+    """Normal (``a``) against reduced (``b``) vision per measure: the means (as before), then a paired
+    test on each agent's mean over the walks (same seed = same agent), Holm over the measures."""
+    keys = VISION_KEYS + tuple(k for k in a[0] if k in _weight_columns())
+    tests = holm_rows([paired_row(k, _per_agent(a, k), _per_agent(b, k), ("normal", "reduced")) for k in keys])
+    return {k: {"normal": float(np.mean(ms.column(a, k))), "reduced": float(np.mean(ms.column(b, k))),
+                **{f: v for f, v in t.items() if f != "measure"}} for k, t in zip(keys, tests)}
 
 
 def control_of(setup: Setup, p: Preset) -> Preset | None:
@@ -158,8 +233,5 @@ def analyse(setup: Setup) -> dict:
         if "vision" in p.experiment.comparisons and control is not None and "walks" in p.experiment.stages:
             a = [r for r in walk_rows if r["preset"] == control.name]
             b = [r for r in walk_rows if r["preset"] == p.name]
-            metrics["vision_comparison"] = {
-                k: {"normal": float(np.mean(ms.column(a, k))), "reduced": float(np.mean(ms.column(b, k)))}
-                for k in VISION_KEYS + tuple(k for k in a[0] if k in _weight_columns())
-            }
+            metrics["vision_comparison"] = _vision(a, b)
     return {"metrics": metrics, "walk_rows": walk_rows, "homing_rows": homing_rows}

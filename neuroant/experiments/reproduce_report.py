@@ -9,14 +9,20 @@ from pathlib import Path
 
 import torch
 
+from neuroant import __version__
 from neuroant.analysis import figures as fig
 from neuroant.analysis import measures as ms
 from neuroant.analysis.report import Markdown
 from neuroant.analysis.targets import load_targets
 from neuroant.experiments.reproduce import WALK_LABELS, Preset, Setup, _records
-from neuroant.experiments.reproduce_analysis import control_of, homing_table
+from neuroant.experiments import report_text as rt
+from neuroant.experiments.reproduce_analysis import control_of, homing_bands, homing_table
 from neuroant.sim.homing import HomingResult
 from neuroant.sim.records import WalkRecord
+
+
+def unreachable_label(setup: Setup) -> str:
+    return "unreachable in quick mode" if setup.quick else "unreachable with this step budget"
 
 
 def _homing_record(h: HomingResult, agent: int, stage: int) -> WalkRecord:
@@ -39,6 +45,11 @@ def _walk_figures(setup: Setup, p: Preset, rows: list[dict], out: Path, add, tar
     k = p.name.replace("-", "_")
     add(f"{k}_trajectories", fig.plot_trajectories(recs, out / f"{k}_trajectories.png",
                                                    agents=list(range(min(setup.n_agents, 4)))))
+    if "downwind_lean" in p.experiment.comparisons:
+        control = control_of(setup, p)
+        base = _records(runner.load(f"walks-{control.name}")) if control is not None else None
+        add(f"{k}_odour_wind", fig.plot_odour_walks(recs, p.model.lateral_horn.wind_direction_rad,
+                                                    out / f"{k}_paths_and_wind.png", baseline=base))
     add(f"{k}_distance", fig.plot_distance_over_steps(recs, out / f"{k}_distance.png"))
     add(f"{k}_measures", fig.plot_measures_vs_targets(rows, out / f"{k}_measures_vs_biology.png", targets=targets))
     add(f"{k}_mbon", fig.plot_mbon_traces(recs, out / f"{k}_mbon_traces.png"))
@@ -54,11 +65,15 @@ def _walk_figures(setup: Setup, p: Preset, rows: list[dict], out: Path, add, tar
         h = HomingResult(**runner.load(f"homing-{p.name}"))
         _, S, R = h.success.shape
         labels = [f"after {WALK_LABELS[s]}" for s in range(S)]
+        hc, bands = p.model.homing, homing_bands(p.model.homing)
+        gone = unreachable_label(setup)
         add(f"{k}_success_grid", fig.plot_success_grid(h.success, h.release_xy_m, out / f"{k}_homing_success_grid.png",
-                                                       stage_labels=labels))
-        add(f"{k}_success_by_stage", fig.plot_success_by_stage(homing_table(h, p.model.homing.near_max_m),
-                                                               out / f"{k}_homing_success.png",
-                                                               stage_labels=list(WALK_LABELS[:S])))
+                                                       stage_labels=labels, reach_m=hc.max_steps * hc.step_m,
+                                                       unreachable_label=gone))
+        add(f"{k}_success_by_stage", fig.plot_success_by_stage(
+            homing_table(h, hc.near_max_m), out / f"{k}_homing_success.png", stage_labels=list(WALK_LABELS[:S]),
+            band_labels={b: v["label"] for b, v in bands.items()},
+            unavailable={b: gone for b, v in bands.items() if v["distances_m"] and not v["reachable"]}))
         for s in (0, S - 1):
             add(f"{k}_homing_traj_s{s + 1}", fig.plot_homing_trajectories(
                 _homing_record(h, agent=0, stage=s), out / f"{k}_homing_agent0_after_lw{s + 1}.png",
@@ -88,11 +103,16 @@ def figures(setup: Setup, analysis: dict) -> dict[str, str]:
     for p in setup.presets.values():
         if "rotation" not in p.experiment.stages or not setup.runner.has(f"walks-{p.name}"):
             continue
-        for after, payload in setup.runner.load(f"walks-{p.name}")["conditions"].items():
-            recs = _records(payload)
+        payload = setup.runner.load(f"walks-{p.name}")
+        ctrl = _records(payload["control"])
+        for after, cond in payload["conditions"].items():
+            recs = _records(cond)
             add(f"rotation_after_{after}", fig.plot_trajectories(
                 recs, out / f"panorama_rotation_after_lw{after}.png", agents=list(range(min(setup.n_agents, 4))),
                 walk_labels=[f"{WALK_LABELS[k]}{' (rotated)' if k >= after else ''}" for k in range(len(recs))]))
+            add(f"rotation_vs_control_{after}", fig.plot_rotation_vs_control(
+                ctrl[after], recs[after], out / f"panorama_rotation_after_lw{after}_vs_control.png",
+                payload["angle_deg"], title=f"{WALK_LABELS[after]}, rotated after {WALK_LABELS[after - 1]}"))
     return made
 
 
@@ -100,63 +120,144 @@ def _homing_section(md: Markdown, setup: Setup, name: str, pm: dict, figs: dict[
     k = name.replace("-", "_")
     hm = pm["homing"]
     md.heading("Homing test", 3)
-    hc = setup.presets[name].model.homing
-    md.paragraph(
-        f"Releases at {len(hc.distances_m)} distances ({min(hc.distances_m):g}-{max(hc.distances_m):g} m) x "
-        f"{len(hc.directions_deg)} directions; steps of {hc.step_m:g} m, at most {hc.max_steps}; success within "
-        f"{hc.success_radius_m:g} m of the nest; visual probes at {', '.join(f'{d:g}' for d in hc.probe_distances_m)} m "
-        f"({hc.visual_signal}); near = up to {hc.near_max_m:g} m. Reasons: `neuroant.sim.homing`."
-    )
-    md.table([{"stage": f"after {WALK_LABELS[s]}", **{b: hm["success_mean"][b][s] for b in ("near", "far", "all")}}
-              for s in range(len(hm["success_mean"]["all"]))])
-    md.paragraph("Paired comparisons of success between stages (all releases):")
-    md.table(hm["stats"]["all"])
+    hc, bands = setup.presets[name].model.homing, hm["bands"]
+    gone = unreachable_label(setup)
+    far_off = bands["all"]["unreachable_m"]
+    md.paragraph(rt.homing_text(hc, f"; releases beyond {hm['reach_m']:g} m ({', '.join(f'{d:g}' for d in far_off)} m) "
+                                    f"cannot reach the nest: {gone}" if far_off else "")
+                 + " Reasons for these choices: `neuroant.sim.homing`.")
+    rows = []
+    for s in range(len(hm["success_mean"]["all"])):
+        for b in ("near", "far", "all"):
+            d, band = hm["success_summary"][b][s], bands[b]
+            if not band["distances_m"]:
+                continue
+            row = {"stage": f"after {WALK_LABELS[s]}", "releases": band["label"], "n": d["n"]}
+            if not band["reachable"]:
+                row.update({"mean": gone, "median": None, "IQR": "–"})
+            else:
+                note = f" ({len(band['unreachable_m'])} distance(s) {gone}, counted as failures)" if band["unreachable_m"] else ""
+                row.update({"mean": hm["success_mean"][b][s], "median": d["median"], "IQR": rt.iqr(d["q1"], d["q3"]) + note})
+            rows.append(row)
+    md.paragraph("Success rate per agent (fraction of its releases that reached the nest): n agents, mean, median, IQR:")
+    md.table(rows)
+    md.paragraph("Paired comparisons of success between stages (all releases; p_holm: Holm over the pairs, stars from it):")
+    md.table(hm["stats"]["all"], columns=["pair", "n", "test", "statistic", "p", "p_holm", "stars", "effect",
+                                          "effect_size", "note"])
     for key in (f"{k}_success_by_stage", f"{k}_success_grid", *sorted(f for f in figs if f.startswith(f"{k}_homing_traj_"))):
         if key in figs:
             md.image(setup.out_dir / figs[key], key)
 
 
-def report(setup: Setup, analysis: dict, figs: dict[str, str], wall_s: float) -> Path:
-    """Write ``report.md``: a section per preset, then the comparisons and the rotation."""
-    m = analysis["metrics"]
-    md = Markdown(setup.out_dir)
+def _header(md: Markdown, setup: Setup, m: dict, wall_s: float, targets) -> None:
     md.heading("neuroant: reproduction of Xiang, Sun & Peng (2025)")
     md.paragraph(
         f"{setup.n_agents} agents, seed {setup.seed}, world: {m['world']}"
         f"{' (quick configuration)' if setup.quick else ''}; presets: {', '.join(setup.presets)}. "
         f"Wall time of this run's computed stages: {wall_s:.0f} s."
     )
-    for name, pm in m["presets"].items():
-        k = name.replace("-", "_")
-        md.heading(f"Preset `{name}`", 2)
-        md.paragraph("Per-walk medians over agents:")
-        md.table(pm["medians"])
-        ins = pm["inside_biological_range"]
-        md.paragraph(
-            "Walks inside the biological range (mean ± s.d.): maximum distance "
-            f"{ins['max_distance_m']['all']:.0%}, area {ins['area_m2']['all']:.0%}. "
-            f"Median maximum distance grows every walk: {pm['checks']['max_distance_grows']}; "
-            f"area grows: {pm['checks']['area_grows']}; end-of-walk MBON falls: {pm['checks']['mbon_falls']}."
-        )
-        for key in (f"{k}_trajectories", f"{k}_distance", f"{k}_measures", f"{k}_mbon", f"{k}_heatmaps",
-                    f"{k}_weights_within", f"{k}_weights_across"):
-            if key in figs:
-                md.image(setup.out_dir / figs[key], key)
-        if "homing" in pm:
-            _homing_section(md, setup, name, pm, figs)
-        if "downwind_lean_m" in pm:
-            md.paragraph("Mean downwind position per walk (m), plume vs baseline: " + ", ".join(
-                f"LW{w}: {v:+.3f}" + (f" vs {pm['baseline_downwind_lean_m'][w]:+.3f}" if "baseline_downwind_lean_m" in pm else "")
-                for w, v in pm["downwind_lean_m"].items()))
+    md.paragraph(f"neuroant version {__version__}; config hash `{setup.runner.store.fingerprint}` (the run's "
+                 "fingerprint over configs, world files, agents, seed and version, as in `state.json`).")
+    if setup.quick:
+        unreachable = sorted({d for p in m["presets"].values() if "homing" in p
+                              for d in p["homing"]["bands"]["all"]["unreachable_m"]})
+        md.paragraph(rt.budget_text(setup, unreachable))
+    common, _ = rt.config_differences(setup.presets)
+    md.paragraph(f"Model settings of the whole run that differ from the defaults: {rt.settings_text(common)}.")
+    md.paragraph(
+        "**Statistics.** Tables give n (agents), the median and the interquartile range (IQR, 25th–75th "
+        "percentile) over agents. Paired tests pair agent i of two conditions (the same seed: the same wiring "
+        "and random keys): Shapiro-Wilk on the differences, then a paired t-test (Cohen's d_z) or a Wilcoxon "
+        "signed-rank test (r = Z / sqrt(N)). **Multiple comparisons are Holm-corrected** within each table "
+        "(statsmodels `multipletests`, method 'holm'); `p_holm` is the corrected p and the stars use it "
+        "(* < .05, ** < .01, *** < .001, n.s. otherwise)."
+    )
+    caveat = rt.caveat_text(targets)
+    if caveat:
+        md.paragraph(caveat)
+
+
+def _preset_section(md: Markdown, setup: Setup, name: str, pm: dict, figs: dict[str, str], own: dict, targets) -> None:
+    k, p = name.replace("-", "_"), setup.presets[name]
+    md.heading(f"Preset `{name}`", 2)
+    control = control_of(setup, p)
+    md.paragraph("**Methods.** " + rt.methods_paragraph(p, setup.n_agents, setup.runner.world_name(p.experiment.world),
+                                                        own, control.name if control is not None else None))
+    md.paragraph("Per walk: n agents, median and IQR over agents (columns: see the glossary).")
+    md.table(rt.summary_rows(pm["summary"], WALK_LABELS))
+    ins, ch = pm["inside_biological_range"], pm["checks"]
+    walks = {s: [int(w) for w in ins[s]["by_walk"]] for s in ins}
+    md.paragraph(
+        "Walks inside the biological range (mean ± s.d.): maximum distance "
+        f"{ins['max_distance_m']['all']:.0%}{rt.inside_caveat(targets, 'max_distance_m', walks['max_distance_m'])}, "
+        f"area {ins['area_m2']['all']:.0%}{rt.inside_caveat(targets, 'area_m2', walks['area_m2'])}. "
+        f"Median maximum distance grows every walk: {rt.yes_no(ch['max_distance_grows'])}; "
+        f"area grows: {rt.yes_no(ch['area_grows'])}; end-of-walk MBON falls: {rt.yes_no(ch['mbon_falls'])}."
+    )
+    for key in (f"{k}_trajectories", f"{k}_odour_wind", f"{k}_distance", f"{k}_measures", f"{k}_mbon", f"{k}_heatmaps",
+                f"{k}_weights_within", f"{k}_weights_across"):
+        if key in figs:
+            md.image(setup.out_dir / figs[key], key)
+    if "homing" in pm:
+        _homing_section(md, setup, name, pm, figs)
+    if "downwind_lean_m" in pm:
+        md.paragraph("Mean downwind position per walk (m), plume vs baseline: " + ", ".join(
+            f"LW{w}: {v:+.3f}" + (f" vs {pm['baseline_downwind_lean_m'][w]:+.3f}" if "baseline_downwind_lean_m" in pm else "")
+            for w, v in pm["downwind_lean_m"].items()))
+
+
+def _comparisons(md: Markdown, setup: Setup, m: dict, figs: dict[str, str]) -> None:
     if "vision_comparison" in m:
         md.heading("Normal versus reduced vision", 2)
-        md.table([{"measure": k, **v} for k, v in m["vision_comparison"].items()])
+        md.paragraph("Each agent's mean over its walks, paired with the same agent (seed) under the other "
+                     "condition; Holm over the measures of this table.")
+        md.table(rt.test_rows([{"measure": k, **v} for k, v in m["vision_comparison"].items()], ("normal", "reduced")))
         if "vision_comparison" in figs:
             md.image(setup.out_dir / figs["vision_comparison"], "normal vs reduced vision")
     if "panorama_rotation" in m:
-        md.heading(f"Panorama rotation by {m['panorama_rotation']['angle_deg']:g} deg", 2)
-        md.table([{"rotated after": f"LW{k}", **v} for k, v in m["panorama_rotation"]["conditions"].items()])
+        pr = m["panorama_rotation"]
+        md.heading(f"Panorama rotation by {pr['angle_deg']:g} deg", 2)
+        _, own = rt.config_differences(setup.presets)
+        for p in setup.presets.values():
+            if "rotation" in p.experiment.stages:
+                md.paragraph(f"**Methods** (`{p.name}`). " + rt.methods_paragraph(
+                    p, setup.n_agents, setup.runner.world_name(p.experiment.world), own[p.name], None))
+        md.paragraph("The first walk in the rotated world against the same agents' walk in the unrotated control. "
+                     "Prediction: exploration turns inward (a higher inward index), more so in experienced agents. "
+                     "Holm over every comparison of this table.")
+        md.table([{"rotated after": f"LW{c}", **v} for c, v in pr["conditions"].items()],
+                 columns=["rotated after", "label", "walk", "inward_index_control", "inward_index_rotated",
+                          "max_distance_control_m", "max_distance_rotated_m", "area_control_m2", "area_rotated_m2"])
+        md.table([r for c, v in pr["conditions"].items() for r in rt.test_rows(v["tests"], ("control", "rotated"),
+                                                                               {"rotated after": f"LW{c}"})])
         for key in figs:
-            if key.startswith("rotation_after_"):
+            if key.startswith("rotation_"):
                 md.image(setup.out_dir / figs[key], key)
+
+
+def _data_section(md: Markdown, setup: Setup, files: dict[str, str]) -> None:
+    md.heading("Data files", 2)
+    items = ["`walks.csv`: one row per preset × agent × walk (the measures above)",
+             "`homing.csv`: one row per preset × agent × stage × release point",
+             "`metrics.json`: every number of this report"]
+    if "trajectories" in files:
+        items.append(f"`{files['trajectories']}`: one row per time point of every walk (columns in the glossary; "
+                     "README, 'Trajectories table')")
+    items += [f"`{v}`: the trained agents of `{n}` after their last walk (`neuroant.agent.load_agent`)"
+              for n, v in files.items() if n != "trajectories"]
+    md.bullets(items)
+
+
+def report(setup: Setup, analysis: dict, figs: dict[str, str], wall_s: float, files: dict[str, str] | None = None) -> Path:
+    """Write ``report.md``: provenance and budgets, a section per preset, the comparisons, data files, glossary."""
+    m, targets = analysis["metrics"], load_targets()
+    md = Markdown(setup.out_dir)
+    _header(md, setup, m, wall_s, targets)
+    _, own = rt.config_differences(setup.presets)
+    for name, pm in m["presets"].items():
+        _preset_section(md, setup, name, pm, figs, own[name], targets)
+    _comparisons(md, setup, m, figs)
+    _data_section(md, setup, files or {})
+    md.heading("Glossary", 2)
+    md.table(rt.glossary_rows())
     return md.write(setup.out_dir / "report.md")

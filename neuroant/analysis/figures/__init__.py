@@ -3,6 +3,7 @@
 - :mod:`.walks`  -- trajectories, distance over steps, measures against biology, MBON traces and maps.
 - :mod:`.homing` -- homing runs, success per release point and per stage.
 - :mod:`.cues`   -- cue weights within and across walks, two groups compared.
+- :mod:`.predictions` -- the rotated panorama against its control, the plume field with its wind.
 - :mod:`.ring`   -- the ring test's static sweep, step agreement, equivalence, trajectories,
   homing and predictions.
 - :mod:`.style`  -- fonts, the colour-blind-safe palette, the figure and save helpers.
@@ -18,6 +19,7 @@ from neuroant.analysis.figures.cues import (
     plot_vision_comparison,
 )
 from neuroant.analysis.figures.homing import plot_homing_trajectories, plot_success_by_stage, plot_success_grid
+from neuroant.analysis.figures.predictions import plot_odour_walks, plot_rotation_vs_control
 from neuroant.analysis.figures.ring import (
     plot_equivalence,
     plot_homing,
@@ -47,6 +49,6 @@ __all__ = [
     "WALK_COLORS",
     "plot_cue_weights_across_walks", "plot_cue_weights_within_walk", "plot_distance_over_steps", "plot_equivalence",
     "plot_homing", "plot_homing_trajectories", "plot_mbon_heatmaps", "plot_mbon_traces", "plot_measures_vs_targets",
-    "plot_paired_trajectories", "plot_predictions", "plot_static_sweep", "plot_step_agreement",
+    "plot_odour_walks", "plot_rotation_vs_control", "plot_paired_trajectories", "plot_predictions", "plot_static_sweep", "plot_step_agreement",
     "plot_success_by_stage", "plot_success_grid", "plot_trajectories", "plot_vision_comparison",
 ]  # fmt: skip

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -53,12 +53,16 @@ def plot_homing_trajectories(record: WalkRecord, path: str | Path, title: str = 
 
 
 @styled
-def plot_success_grid(success, release_xy_m, path: str | Path, stage_labels: Sequence[str] | None = None) -> Path:
-    """Release points coloured by success rate over agents, one panel per stage.
+def plot_success_grid(success, release_xy_m, path: str | Path, stage_labels: Sequence[str] | None = None,
+                      reach_m: float | None = None, unreachable_label: str = "unreachable") -> Path:
+    """Release points coloured by success rate over agents (cividis: colour-blind safe and
+    monotone in lightness), one panel per stage.
 
     Args:
         success: ``(A, S, R)`` bool (agent, stage, release point).
         release_xy_m: ``(R, 2)`` release positions, metres.
+        reach_m: the step budget's reach (``max_steps x step_m``): releases beyond it are drawn as
+            grey crosses (``unreachable_label``), not as a 0 rate.
     """
     s = _m._np(success, "success")
     xy = _m._xy(release_xy_m, "release_xy_m")
@@ -70,10 +74,13 @@ def plot_success_grid(success, release_xy_m, path: str | Path, stage_labels: Seq
     axes = fig.subplots(1, S, squeeze=False)[0]
     lim = 1.15 * float(np.abs(xy).max()) or 1.0
     sc = None
+    far = np.hypot(xy[:, 0], xy[:, 1]) > reach_m + 1e-9 if reach_m is not None else np.zeros(len(xy), bool)
     for k in range(S):
         ax = axes[k]
-        sc = ax.scatter(xy[:, 0], xy[:, 1], c=rate[k], cmap=RATE_CMAP, vmin=0, vmax=1, s=22,
+        sc = ax.scatter(xy[~far, 0], xy[~far, 1], c=rate[k, ~far], cmap=RATE_CMAP, vmin=0, vmax=1, s=22,
                         edgecolors="0.3", linewidths=0.4)
+        if far.any():
+            ax.plot(xy[far, 0], xy[far, 1], "x", color="0.6", markersize=4, label=unreachable_label)
         nest(ax, 5)
         ax.set_xlim(-lim, lim)
         ax.set_ylim(-lim, lim)
@@ -81,23 +88,39 @@ def plot_success_grid(success, release_xy_m, path: str | Path, stage_labels: Seq
         ax.set_xlabel("x (m)")
         ax.set_title(stage_labels[k] if stage_labels is not None else f"after LW{k + 1}")
     axes[0].set_ylabel("y (m)")
+    if far.any():
+        fig.legend(handles=[Line2D([], [], marker="x", color="0.6", linestyle="none", label=unreachable_label)],
+                   loc="outside lower center", frameon=False)
     fig.colorbar(sc, ax=list(axes), label="success rate", shrink=0.9)
     return save(fig, path)
 
 
 @styled
 def plot_success_by_stage(table: HomingSuccess, path: str | Path, stage_labels: Sequence[str] | None = None,
-                          alpha: float = 0.05) -> Path:
+                          alpha: float = 0.05, band_labels: Mapping[str, str] | None = None,
+                          unavailable: Mapping[str, str] | None = None) -> Path:
     """Success rate per stage for near / far / all releases: mean +/- s.e.m. over agents, agents as
     dots, and stars (``*`` p < .05, ``**`` < .01, ``***`` < .001) over consecutive stages, and the
     first against the last, whose paired comparison
-    (:func:`neuroant.analysis.statistics.paired_comparison`) is significant.
+    (:func:`neuroant.analysis.statistics.paired_comparison`) is significant after Holm's correction
+    over the pairs drawn.
+
+    ``band_labels``: panel titles per band (``near``/``far``/``all``; give the distances the run
+    used). ``unavailable``: bands with no result to show (e.g. releases beyond the step budget),
+    drawn as that text instead of bars at 0.
     """
     fig = figure(6.6, 2.6)
     axes = fig.subplots(1, 3, sharey=True)
-    for ax, (band, data) in zip(axes, (("near (1–4 m)", table.near), ("far (5–8 m)", table.far),
-                                       ("all", table.all))):
+    titles = {"near": "near", "far": "far", "all": "all", **(band_labels or {})}
+    for ax, (key, data) in zip(axes, (("near", table.near), ("far", table.far), ("all", table.all))):
+        band = titles[key]
         A, S = data.shape
+        if unavailable and key in unavailable:
+            ax.text(0.5, 0.5, unavailable[key], transform=ax.transAxes, ha="center", va="center", color="0.35",
+                    wrap=True)
+            ax.set_xticks([])
+            ax.set_title(band)
+            continue
         pos = np.arange(S, dtype=float)
         labels = [stage_labels[k] if stage_labels is not None else f"LW{k + 1}" for k in range(S)]
         with np.errstate(invalid="ignore"):
@@ -110,7 +133,7 @@ def plot_success_by_stage(table: HomingSuccess, path: str | Path, stage_labels: 
             d = np.sort(finite(data[:, k]))
             ax.plot(pos[k] + spread(d.size, 0.35), d, "o", color="0.2", markersize=2)
         pairs = [(k, k + 1) for k in range(S - 1)] + ([(0, S - 1)] if S > 2 else [])
-        comps = pairwise_paired(data, labels, pairs=pairs, alpha=alpha) if S > 1 else []
+        comps = pairwise_paired(data, labels, pairs=pairs, alpha=alpha, p_adjust="holm") if S > 1 else []
         level = 1.04
         for c in comps:
             if c["stars"] == "n.s.":
