@@ -14,10 +14,11 @@ from matplotlib.lines import Line2D
 
 from neuroant.analysis import measures as _m
 from neuroant.analysis.figures._draw import boxes, check_records, nest
-from neuroant.analysis.figures.style import GROUP_COLORS, OKABE_ITO, figure, save, styled, walk_color
+from neuroant.analysis.figures.style import GROUP_COLORS, OKABE_ITO, figure, save, styled
 from neuroant.sim.records import WalkRecord
 
 CONTROL_COLOR, ROTATED_COLOR = GROUP_COLORS
+PLUME_COLOR = OKABE_ITO["orange"]
 
 
 def _paths(ax, rec: WalkRecord, color: str, agents: Sequence[int], **kw) -> float:
@@ -68,8 +69,8 @@ def plot_rotation_vs_control(control: WalkRecord, rotated: WalkRecord, path: str
     bx.axhline(0, color="0.8", linewidth=0.6, zorder=0)
     bx.set_xticks([1, 2], ["control", "rotated"])
     bx.set_xlim(0.4, 2.6)
-    bx.set_ylabel("inward index (+1 = straight to nest)")
-    bx.set_title(f"inward index: median {np.median(ic):+.3f} vs {np.median(ir):+.3f}")
+    bx.set_ylabel("inward index (+1 = straight in)")
+    bx.set_title(f"inward index per agent (medians\n{np.median(ic):+.2g} control, {np.median(ir):+.2g} rotated)")
     return save(fig, path)
 
 
@@ -91,19 +92,19 @@ def plot_odour_walks(records: Sequence[WalkRecord], wind_rad: float, path: str |
         reach = 0.0
         if baseline is not None and j < len(baseline):
             reach = _paths(ax, baseline[j], "0.75", agents, linewidth=0.6)
-        reach = max(reach, _paths(ax, rec, walk_color(j), agents, linewidth=0.7))
+        reach = max(reach, _paths(ax, rec, PLUME_COLOR, agents, linewidth=0.7))
         lim = 1.1 * reach
         nest(ax, 5)
         _square(ax, lim)
         # the arrow in axes fractions (square axes: its direction is the wind's) at the lower right
-        u, c = np.array([np.cos(wind_rad), np.sin(wind_rad)]), np.array([0.8, 0.14])
+        u, c = np.array([np.cos(wind_rad), np.sin(wind_rad)]), np.array([0.84, 0.16])
         ax.annotate("", xy=c + 0.11 * u, xytext=c - 0.11 * u, xycoords="axes fraction",
                     arrowprops={"arrowstyle": "-|>", "color": OKABE_ITO["black"], "linewidth": 1.3})
-        ax.text(c[0], c[1] + 0.13, "wind", transform=ax.transAxes, fontsize=6, ha="center", va="bottom")
+        ax.text(c[0] - 0.14, c[1], "wind", transform=ax.transAxes, fontsize=6, ha="right", va="center")
         lean = float(np.mean(_m.downwind_lean_m(rec, wind_rad)))
-        ax.set_title(f"LW{j + 1}: downwind lean {lean:+.3f} m")
+        ax.set_title(f"LW{j + 1}: downwind lean\n{lean:+.3f} m (mean position)")
     axes[0].set_ylabel("y (m)")
-    handles = [Line2D([], [], color=walk_color(0), label="plume field")]
+    handles = [Line2D([], [], color=PLUME_COLOR, label="plume field")]
     if baseline is not None:
         handles.append(Line2D([], [], color="0.75", label="baseline (symmetric)"))
     fig.legend(handles=handles, loc="outside lower center", ncols=2, frameon=False)
