@@ -62,7 +62,7 @@ def glossary_rows() -> list[dict]:
         c = cues.get(name)
         rows.append({"column": f"`{c.column}`",
                      "meaning": f"mean normalised weight {c.symbol}′ of the {c.name} cue ({c.label}) over the walk's "
-                                f"steps; per step the cues' weights sum to 1 (trajectories: that step's weight)"})
+                                f"steps; per step the cues' weights sum to 1 (trajectories: that step's weight, 0 at t = 0)"})
     return rows
 
 
