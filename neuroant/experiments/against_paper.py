@@ -138,11 +138,11 @@ def _comparison_rows(m: dict) -> list[dict]:
         if name == "reduced-vision":
             big = float(np.mean(sb)) < 0.8 * float(np.mean(sa))
             rows.append(_row("reduced-vision agents turn much less per step than normal ones", "large difference",
-                             f"per step (normal vs reduced, LW1-4) {per_step}; counting a 2π turn per pirouette {scans}",
+                             f"per step (normal vs reduced, LW1-{len(a)}) {per_step}; counting a 2π turn per pirouette {scans}",
                              big, "counting pirouette turns, reduced < 0.8 x normal (mean over walks)"))
         else:
             rows.append(_row("an empty world against the normal one: turning angles", "compared",
-                             f"per step (normal vs empty, LW1-4) {per_step}", None, "no direction stated in the paper"))
+                             f"per step (normal vs empty, LW1-{len(a)}) {per_step}", None, "no direction stated in the paper"))
     return rows
 
 
