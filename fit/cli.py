@@ -38,7 +38,6 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sd-factor", type=float, default=None, help="target spread = factor x the targets' sd")
     p.add_argument("--eval-agents", type=int, default=None, help="agents of the exact-measure evaluation (0 = none)")
     p.add_argument("--eval-seed", type=int, default=None, help="population seed of the evaluation (fresh seeds)")
-    p.add_argument("--threads", type=int, default=1, help="torch threads per process")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
@@ -68,9 +67,11 @@ def _cmd_fit(args: argparse.Namespace) -> int:
 
     from fit.fitter import run_fit
 
-    if args.threads < 1:
-        raise ValueError(f"--threads must be >= 1, got {args.threads}")
-    torch.set_num_threads(args.threads)
+    threads = getattr(args, "threads", None)  # set by `neuroant` itself; here only under `python -m fit.cli`
+    if threads is not None:
+        if threads < 1:
+            raise ValueError(f"--threads must be >= 1, got {threads}")
+        torch.set_num_threads(threads)
     settings = settings_from_args(args)
     result = run_fit(settings, args.out, resume=args.resume, progress=not args.no_progress)
     if result.files:  # rank 0
@@ -89,8 +90,9 @@ def _cmd_fit(args: argparse.Namespace) -> int:
 
 def add_parser(subparsers, name: str, help: str) -> argparse.ArgumentParser:
     """Register the ``fit`` subcommand on the ``neuroant`` command's subparsers."""
-    p = subparsers.add_parser(name, help=help, description=__doc__,
-                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    from neuroant.cli import HelpFormatter, plain_text
+
+    p = subparsers.add_parser(name, help=help, description=plain_text(__doc__), formatter_class=HelpFormatter)
     _add_arguments(p)
     p.set_defaults(func=_cmd_fit)
     return p
@@ -98,13 +100,17 @@ def add_parser(subparsers, name: str, help: str) -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m fit.cli [flags]``: the fit without the ``neuroant`` wrapper (e.g. under torchrun)."""
-    p = argparse.ArgumentParser(prog="python -m fit.cli", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    from neuroant.cli import HelpFormatter, plain_text
+
+    p = argparse.ArgumentParser(prog="python -m fit.cli", description=plain_text(__doc__), formatter_class=HelpFormatter)
     _add_arguments(p)
+    p.add_argument("--threads", type=int, default=1, help="torch threads per process")
     args = p.parse_args(argv)
+    from neuroant.errors import NeuroantError
+
     try:
         return _cmd_fit(args)
-    except (ValueError, FileNotFoundError) as e:
+    except (NeuroantError, ValueError, FileNotFoundError) as e:
         print(f"neuroant fit: error: {e}", file=sys.stderr)
         return 2
 

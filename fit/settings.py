@@ -13,6 +13,7 @@ A fit config has up to four tables::
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -72,9 +73,9 @@ class FitSettings:
             raise FitSettingsError("fit.eval_agents = 1: use 0 (no evaluation) or at least 2")
         for name in ("lr", "sd_factor", "baseline_sigma"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and v > 0):
-                raise FitSettingsError(f"fit.{name} = {v!r} must be > 0")
-        if not 0 < self.lr_final <= 1:
+            if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise FitSettingsError(f"fit.{name} = {v!r} must be a finite number > 0")
+        if isinstance(self.lr_final, bool) or not isinstance(self.lr_final, (int, float)) or not 0 < self.lr_final <= 1:
             raise FitSettingsError(f"fit.lr_final = {self.lr_final!r} must lie in (0, 1] (a fraction of lr)")
         if (not isinstance(self.betas, (list, tuple)) or len(self.betas) != 2
                 or not all(isinstance(b, (int, float)) and 0 <= b < 1 for b in self.betas)):
@@ -84,6 +85,12 @@ class FitSettings:
             raise FitSettingsError(f"fit.baseline = {self.baseline!r} must be one of {list(BASELINE_CHOICES)}")
         if isinstance(self.params, str):
             self.params = [p.strip() for p in self.params.split(",") if p.strip()]
+        if not isinstance(self.params, list) or not all(isinstance(p, str) for p in self.params):
+            raise FitSettingsError(f"fit.params = {self.params!r} must be a list of parameter names (strings), "
+                                   'e.g. ["scale_pi", "D_*"]')
+        for name in ("targets", "world"):
+            if not isinstance(getattr(self, name), str):
+                raise FitSettingsError(f"fit.{name} = {getattr(self, name)!r} must be a string")
 
     # ---- construction ------------------------------------------------------------------------
     @classmethod
@@ -121,11 +128,15 @@ class FitSettings:
         if not path.is_file():
             raise FitSettingsError(f"fit config {path} does not exist")
         try:
-            with path.open("rb") as fh:
-                data = tomllib.load(fh)
+            data = tomllib.loads(path.read_text(encoding="utf-8"))
+        except UnicodeDecodeError as e:
+            raise FitSettingsError(f"{path}: not UTF-8 text (byte {e.start}: {e.reason}); save it as UTF-8") from None
         except tomllib.TOMLDecodeError as e:
             raise FitSettingsError(f"{path}: not valid TOML: {e}") from e
-        return cls.from_dict(data)
+        try:
+            return cls.from_dict(data)
+        except FitSettingsError as e:
+            raise FitSettingsError(f"{path}: {e}") from e
 
     def updated(self, **overrides: Any) -> "FitSettings":
         """A copy with the given fields replaced (``None`` values are ignored: an unset CLI flag)."""

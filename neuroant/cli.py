@@ -5,14 +5,63 @@ Subcommands:
 - ``neuroant world --out PATH [--seed S]``: write the procedural default world.
 - ``neuroant view [--world PATH] --x X --y Y --heading RAD --out view.png``: save a panorama.
 - ``neuroant reproduce [...]``: the paper's experiments as figures, tables and a report.
+- ``neuroant fit [...]``: fit Learning-Vector constants to ethological statistics.
+- ``neuroant ringtest [...]``: compare vector-sum and ring-attractor fusion.
+
+Options common to every subcommand, before or after its name: ``--threads N``, ``-q``, ``-v``.
+Bad input (a :class:`~neuroant.errors.NeuroantError`) ends the command with one line on stderr
+and exit code 2.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import logging
+import os
+import re
 import sys
 from pathlib import Path
+
+from neuroant.errors import NeuroantError
+
+LOG = logging.getLogger("neuroant")
+#: Bounds of ``view --scale``: 20x gives a 7200 x 2100 image, already far beyond a screen.
+SCALE_RANGE = (1, 20)
+#: What each writing subcommand's ``--out`` names; checked before any work (neuroant.paths).
+OUT_KINDS = {"world": "file", "view": "file", "reproduce": "dir", "fit": "dir", "ringtest": "dir"}
+#: Help for options a subcommand module registers without any (argparse shows no default then).
+_FALLBACK_HELP = {"seed": "seed of the run's random streams (>= 0)"}
+
+
+class UsageError(NeuroantError, ValueError):
+    """A command-line value out of range (the message names the flag)."""
+
+
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Defaults shown in every option's help; descriptions keep their line breaks.
+
+    A help that states its default itself is left alone; a ``None`` default reads "unset" (the
+    value then comes from elsewhere, e.g. the fit config, as the help or description says).
+    """
+
+    def _get_help_string(self, action):
+        help_ = action.help or ""
+        if ("(default:" in help_ or "%(default)" in help_ or action.default is argparse.SUPPRESS
+                or action.required):
+            return help_
+        if action.default is None and action.option_strings:
+            return help_ + " (default: unset)"
+        return super()._get_help_string(action)
+
+
+def plain_text(doc: str | None) -> str:
+    """A docstring without reST markup, for ``--help``: ``x``, :func:`x`, :class:`~a.x` -> x."""
+    if not doc:
+        return ""
+    text = re.sub(r":[a-z]+:`~?(?:[\w.]+\.)?([^`]+)`", r"\1", doc)
+    text = re.sub(r"``([^`]*)``", r"\1", text)
+    return re.sub(r"`([^`]*)`", r"\1", text).strip()
 
 
 def _cmd_world(args: argparse.Namespace) -> int:
@@ -24,14 +73,31 @@ def _cmd_world(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_view_args(args: argparse.Namespace) -> Path:
+    import cv2
+
+    from neuroant.paths import OutputPathError
+
+    lo, hi = SCALE_RANGE
+    if not lo <= args.scale <= hi:
+        raise OutputPathError(f"--scale {args.scale}: must be an integer in {lo}..{hi}")
+    out = Path(args.out)
+    if not cv2.haveImageWriter(str(out)):  # before rendering: cv2.imwrite would raise cv2.error
+        raise OutputPathError(f"--out {out}: {out.suffix or 'no extension'!s} is not an image format "
+                              "OpenCV can write (use .png, .jpg, .bmp, .tif ...)")
+    return out
+
+
 def _cmd_view(args: argparse.Namespace) -> int:
     import cv2
     import numpy as np
     import torch
 
+    from neuroant.paths import OutputPathError
     from neuroant.vision import render_sky
     from neuroant.world import load_world
 
+    out = _check_view_args(args)
     world = load_world(args.world, args.seed)
     xy = torch.tensor([[args.x, args.y]], dtype=torch.float64)
     heading = torch.tensor([args.heading], dtype=torch.float64)
@@ -41,10 +107,9 @@ def _cmd_view(args: argparse.Namespace) -> int:
     horizon = int(round(sky.shape[0] * 90 / 105))
     img[horizon:] = np.where(sky[horizon:], 255, 25)
     img = cv2.resize(img, (img.shape[1] * args.scale, img.shape[0] * args.scale), interpolation=cv2.INTER_NEAREST)
-    out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     if not cv2.imwrite(str(out), img):
-        raise SystemExit(f"could not write {out} (is the extension an image format?)")
+        raise OutputPathError(f"--out {out}: OpenCV could not write the image")
     print(f"wrote {out}: panorama at ({args.x}, {args.y}) heading {args.heading} rad, {sky.mean():.1%} sky")
     return 0
 
@@ -63,46 +128,92 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         config_path=args.config,
         progress=not args.no_progress,
     )
+    print(f"wrote {Path(args.out) / 'report.md'}")  # the one line a script needs, bars or not
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="neuroant", description="The Learning-Vector model of desert-ant learning walks.")
-    p.add_argument("--threads", type=int, default=1,
-                   help="torch threads (default 1: the simulation is many small ops, which extra threads slow down)")
-    sub = p.add_subparsers(dest="command", required=True)
+def _common_options(sub: bool) -> argparse.ArgumentParser:
+    """``--threads``, ``-q``, ``-v``: on the main parser and (``sub``) on every subcommand.
 
-    w = sub.add_parser("world", help="write the procedural default world")
+    Subcommands get ``argparse.SUPPRESS`` defaults: an option not given after the subcommand
+    then keeps the value given before it (argparse lets subparser defaults overwrite it).
+    """
+    p = argparse.ArgumentParser(add_help=False)
+    g = p.add_argument_group("common options (before or after the subcommand)")
+    g.add_argument("--threads", type=int, default=argparse.SUPPRESS if sub else 1, metavar="N",
+                   help="torch intra-op threads for the run; 1 is fastest for the simulation's many small ops (default: 1)")
+    g.add_argument("-q", "--quiet", action="count", default=argparse.SUPPRESS if sub else 0,
+                   help="log less: warnings only; -qq: errors only (default: info messages)")
+    g.add_argument("-v", "--verbose", action="count", default=argparse.SUPPRESS if sub else 0,
+                   help="log more: debug messages (default: info messages)")
+    return p
+
+
+def _add_builtin_commands(sub, common) -> None:
+    w = sub.add_parser("world", help="write the procedural default world", parents=[common],
+                       formatter_class=HelpFormatter,
+                       description="Write the procedural default world (deterministic from --seed) to a file.")
     w.add_argument("--out", required=True, help="output path (.npz native, or a mesh: .obj .ply .stl .glb)")
-    w.add_argument("--seed", type=int, default=0)
+    w.add_argument("--seed", type=int, default=0, help="seed of the procedural world (>= 0)")
     w.set_defaults(func=_cmd_world)
 
-    v = sub.add_parser("view", help="save the panorama seen at a pose")
+    v = sub.add_parser("view", help="save the panorama seen at a pose", parents=[common], formatter_class=HelpFormatter,
+                       description="Render the panoramic sky mask an ant sees at (x, y, heading) and save it as an image.")
     v.add_argument("--world", default=None, help="world file (.mat, .npz, mesh); default: the built-in world")
-    v.add_argument("--seed", type=int, default=0, help="seed of the default world")
+    v.add_argument("--seed", type=int, default=0, help="seed of the default world (>= 0)")
     v.add_argument("--x", type=float, default=0.0, help="x, metres")
     v.add_argument("--y", type=float, default=0.0, help="y, metres")
     v.add_argument("--heading", type=float, default=0.0, help="heading, radians CCW from +x")
-    v.add_argument("--eye-height", type=float, default=0.01, help="metres")
-    v.add_argument("--scale", type=int, default=3, help="pixel magnification of the saved image")
-    v.add_argument("--out", required=True, help="image path (.png)")
+    v.add_argument("--eye-height", type=float, default=0.01, help="eye height, metres")
+    v.add_argument("--scale", type=int, default=3,
+                   help=f"pixel magnification of the saved image ({SCALE_RANGE[0]}..{SCALE_RANGE[1]})")
+    v.add_argument("--out", required=True, help="image path (.png, .jpg, ...: what OpenCV writes)")
     v.set_defaults(func=_cmd_view)
 
-    r = sub.add_parser("reproduce", help="run the paper's experiments and write figures, tables and a report")
+    r = sub.add_parser("reproduce", help="run the paper's experiments and write figures, tables and a report",
+                       parents=[common], formatter_class=HelpFormatter,
+                       description="Run the paper's experiments (presets) and write figures, tables, "
+                                   "metrics.json and report.md to --out.")
     r.add_argument("--world", default=None, help="world file; default: the built-in world (World.mat: the paper's)")
-    r.add_argument("--agents", type=int, default=None, help="agents (default 10; 3 with --quick)")
+    r.add_argument("--agents", type=int, default=None, help="agents (unset: 10; 3 with --quick)")
     r.add_argument("--preset", action="append", default=None,
-                   help="experiment preset (repeatable): a TOML in neuroant/experiments/configs/; default: all of them")
+                   help="experiment preset (repeatable): a TOML in neuroant/experiments/configs/; unset: all of them")
     r.add_argument("--config", default=None, help="a TOML config to start from (e.g. a fitted config; model sections and an optional [experiment])")
-    r.add_argument("--out", default="out/reproduce")
-    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--out", default="out/reproduce", help="output folder")
+    r.add_argument("--seed", type=int, default=0, help="seed of the agents' random streams (>= 0)")
     r.add_argument("--quick", action="store_true", help="apply the quick overlay (neuroant/experiments/configs/quick.toml): first looks and tests, well under a minute")
     r.add_argument("--resume", action="store_true", help="continue an interrupted run from its last finished stage")
-    r.add_argument("--no-progress", action="store_true", help="no progress bars")
+    r.add_argument("--no-progress", action="store_true", help="no progress bars (the final line still says where the report is)")
     r.set_defaults(func=_cmd_reproduce)
 
+
+def _finish_help(parser: argparse.ArgumentParser) -> None:
+    """Subcommands registered elsewhere: our formatter, and a help for every option."""
+    parser.formatter_class = HelpFormatter
+    parser.description = plain_text(parser.description)
+    for action in parser._actions:
+        if action.help is None and action.option_strings:
+            action.help = _FALLBACK_HELP.get(action.dest, action.dest.replace("_", " "))
+        elif action.help:
+            action.help = plain_text(action.help)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from neuroant import __version__
+
+    p = argparse.ArgumentParser(prog="neuroant", description="The Learning-Vector model of desert-ant learning walks.",
+                                parents=[_common_options(False)], formatter_class=HelpFormatter)
+    p.add_argument("--version", action="version", version=f"neuroant {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    common = _common_options(True)
+    _add_builtin_commands(sub, common)
     for name, (module, help_) in _EXTRA_COMMANDS.items():
-        importlib.import_module(module).add_parser(sub, name, help_)
+        sp = importlib.import_module(module).add_parser(sub, name, help_)
+        # the common options replace any the module registered itself (one meaning everywhere)
+        sp.conflict_handler = sp._optionals.conflict_handler = "resolve"
+        for action in common._actions:
+            sp._add_action(action)
+        _finish_help(sp)
     return p
 
 
@@ -113,17 +224,47 @@ _EXTRA_COMMANDS = {
 }
 
 
+def configure_logging(quiet: int = 0, verbose: int = 0) -> int:
+    """Level of the package logger ``neuroant``: INFO, -q WARNING, -qq ERROR, -v DEBUG. Returns it."""
+    level = logging.INFO + 10 * min(quiet, 2) - 10 * min(verbose, 1)
+    LOG.setLevel(level)
+    if not any(getattr(h, "_neuroant_cli", False) for h in LOG.handlers):
+        handler = logging.StreamHandler()  # sys.stderr at emit time (pytest's capsys swaps it)
+        handler.setFormatter(logging.Formatter("neuroant: %(levelname)s: %(message)s"))
+        handler._neuroant_cli = True
+        LOG.addHandler(handler)
+    return level
+
+
+def _check_common(args: argparse.Namespace) -> None:
+    """The checks every subcommand shares: seeds, --out, --resume's run record."""
+    from neuroant.paths import check_output, check_run_record
+
+    seed = getattr(args, "seed", None)
+    if seed is not None and seed < 0:
+        raise UsageError(f"--seed {seed}: must be an integer >= 0")
+    kind = OUT_KINDS.get(args.command)
+    if kind and getattr(args, "out", None) is not None:
+        check_output(args.out, kind)
+        if kind == "dir" and getattr(args, "resume", False):
+            check_run_record(args.out)
+
+
 def main(argv: list[str] | None = None) -> int:
     import torch
 
-    from neuroant.errors import NeuroantError
-
     args = build_parser().parse_args(argv)
-    if args.threads < 1:
-        print(f"neuroant: error: --threads must be >= 1, got {args.threads}", file=sys.stderr)
+    configure_logging(args.quiet, args.verbose)
+    threads = args.threads
+    if threads < 1:
+        print(f"neuroant {args.command}: error: --threads must be >= 1, got {threads}", file=sys.stderr)
         return 2
-    torch.set_num_threads(args.threads)
+    torch.set_num_threads(threads)
+    LOG.debug("torch intra-op threads: %d", threads)
+    if not sys.stderr.isatty():  # tqdm's \r updates would litter a log file; explicit bars still win
+        os.environ.setdefault("TQDM_DISABLE", "1")
     try:
+        _check_common(args)
         return int(args.func(args) or 0)
     except (NeuroantError, ValueError, FileNotFoundError) as e:  # bad input: a clear message, not a traceback
         print(f"neuroant {args.command}: error: {e}", file=sys.stderr)

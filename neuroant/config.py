@@ -35,6 +35,14 @@ def _f(default, doc: str, *, min=None, max=None, choices=None, min_exclusive=Fal
     return field(default=default, metadata=meta)
 
 
+#: Zernike amplitudes the eye gives the mushroom body (order 16; ``neuroant.vision.Eye`` default n_max).
+ENCODER_AMPLITUDES = 81
+#: Cap of ``walks.first_planned_steps`` (see its doc): 100x the paper's 93.
+MAX_FIRST_PLANNED_STEPS = 10_000
+#: Lists of counts: their entries must be integers (a float would be truncated where used).
+_INTEGER_LISTS = {"rotate_after_walks"}
+
+
 # --------------------------------------------------------------------------------------------
 # Sensory periphery and brain
 # --------------------------------------------------------------------------------------------
@@ -52,7 +60,8 @@ class VisionConfig:
 
 @dataclass
 class MushroomBodyConfig:
-    n_vpn: int = _f(81, "visual projection neurons (Zernike amplitudes, order 16)", min=1)
+    n_vpn: int = _f(81, "visual projection neurons: one per Zernike amplitude; in a ModelConfig it must equal "
+                    "the eye's 81 (order 16)", min=1)
     n_kc: int = _f(4000, "Kenyon cells", min=1)
     kc_threshold: float = _f(0.04, "KC firing threshold theta_kc", min=0.0)
     eta: float = _f(0.01, "anti-Hebbian learning rate (reduced-vision species: 0.005)", min=0.0)
@@ -161,7 +170,10 @@ class WalkConfig:
     fail_factor: float = _f(2.0, "a walk fails after fail_factor x planned steps", min=1.0)
     random_steps_in_homing: bool = _f(False, "whether random steps continue in the homing phase")
     schedule: str = _f("adaptive", "'adaptive' (the code: from the previous walk's actual steps and scans) or 'closed_form' (the paper)", choices=("adaptive", "closed_form"))
-    first_planned_steps: int = _f(93, "planned steps of walk 1", min=1)
+    first_planned_steps: int = _f(
+        93, f"planned steps of walk 1; at most {MAX_FIRST_PLANNED_STEPS} (100x the paper's: later walks grow ~15x "
+        "and every step is recorded per agent, so more would exhaust memory)", min=1, max=MAX_FIRST_PLANNED_STEPS,
+    )
     first_scan_interval: int = _f(20, "walk 1: a pirouette every this many steps", min=1)
     planned_factor: list = _f([2.5, 2.2, 2.25], "adaptive: N_k = int(factor x walk k-1's actual steps)")
     scan_factor: list = _f([2.0, 1.25, 0.8], "adaptive: S_k = factor x walk k-1's scans; interval = ceil(N_k / S_k)")
@@ -221,6 +233,9 @@ class ModelConfig:
 
     def __post_init__(self) -> None:
         validate(self)
+        if self.mushroom_body.n_vpn != ENCODER_AMPLITUDES:  # the MB alone takes any n_vpn; the model's eye gives 81
+            raise ConfigError(f"mushroom_body.n_vpn = {self.mushroom_body.n_vpn} must equal the eye's "
+                              f"{ENCODER_AMPLITUDES} Zernike amplitudes (order 16), which are its inputs")
 
     # ---- I/O --------------------------------------------------------------------------------
     @classmethod
@@ -269,18 +284,26 @@ def read_table(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"config file {path} does not exist")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as e:  # TOML is UTF-8 by definition; say so, naming the file
+        raise ConfigError(f"{path}: not UTF-8 text (byte {e.start}: {e.reason}); save it as UTF-8") from None
+    except OSError as e:
+        raise ConfigError(f"{path}: cannot read it ({e.strerror or e})") from None
     if path.suffix == ".toml":
-        with path.open("rb") as fh:
-            try:
-                data = tomllib.load(fh)
-            except tomllib.TOMLDecodeError as e:
-                raise ConfigError(f"{path}: not valid TOML: {e}") from e
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as e:
+            raise ConfigError(f"{path}: not valid TOML: {e}") from e
     elif path.suffix in (".yaml", ".yml"):
         try:
             import yaml
         except ImportError as e:  # optional: TOML needs nothing beyond the standard library
             raise ConfigError(f"{path}: reading YAML needs PyYAML (pip install pyyaml); TOML needs nothing") from e
-        data = yaml.safe_load(path.read_text()) or {}
+        try:
+            data = yaml.safe_load(text) or {}
+        except yaml.YAMLError as e:
+            raise ConfigError(f"{path}: not valid YAML: {e}") from e
     else:
         raise ConfigError(f"{path}: unknown config format {path.suffix!r} (use .toml or .yaml)")
     if not isinstance(data, dict):
@@ -334,6 +357,8 @@ def validate(cfg: Any, prefix: str = "") -> None:
             for i, v in enumerate(value):
                 if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                     raise ConfigError(f"{path}[{i}] = {v!r} must be a finite number")
+                if f.name in _INTEGER_LISTS and not isinstance(v, int):
+                    raise ConfigError(f"{path}[{i}] = {v!r} must be an integer")
                 if f.name in _PROBABILITY_LISTS and not 0.0 <= v <= 1.0:
                     raise ConfigError(f"{path}[{i}] = {v!r} is a probability and must lie in [0, 1]")
                 if f.name in _POSITIVE_LISTS and v <= 0:

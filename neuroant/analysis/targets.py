@@ -17,7 +17,9 @@ A targets file is a CSV with one row per walk and statistic; the shipped one is
 from __future__ import annotations
 
 import csv
+import io
 import math
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib import resources
@@ -136,20 +138,35 @@ def load_targets(path: str | Path | None = None) -> Targets:
     p = default_targets_path() if path is None else Path(path)
     if not p.is_file():
         raise TargetsError(f"targets file not found: {p}")
-    with p.open(newline="", encoding="utf-8") as f:
+    try:  # utf-8-sig: Excel's "CSV UTF-8" starts with a byte-order mark
+        text = p.read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise TargetsError(f"{p}: not UTF-8 text (byte {e.start}: {e.reason}); save it as CSV UTF-8") from None
+    if "\0" in text:
+        raise TargetsError(f"{p}: contains NUL bytes: not a CSV text file")
+    with io.StringIO(text, newline="") as f:
         reader = csv.DictReader(f)
-        header = reader.fieldnames
+        try:
+            header = reader.fieldnames
+        except csv.Error as e:
+            raise TargetsError(f"{p} line 1: not readable CSV ({e})") from None
         if header is None:
             raise TargetsError(f"{p}: empty file (expected the header {','.join(COLUMNS)})")
         header = [h.strip() for h in header]
+        dup = sorted({h for h in header if header.count(h) > 1})
+        if dup:  # DictReader would keep the last of them silently
+            raise TargetsError(f"{p}: column {dup[0]!r} appears more than once in the header")
         missing = [c for c in COLUMNS if c not in header]
         if missing:
             raise TargetsError(f"{p}: missing column(s) {missing} (header has {header})")
         unknown = [c for c in header if c not in COLUMNS]
         if unknown:
             raise TargetsError(f"{p}: unknown column(s) {unknown} (allowed: {list(COLUMNS)})")
-        raw = [(i + 2, {k.strip(): (v or "").strip() for k, v in r.items() if k is not None}, r)
-               for i, r in enumerate(reader)]
+        try:
+            raw = [(i + 2, {k.strip(): (v or "").strip() for k, v in r.items() if k is not None}, r)
+                   for i, r in enumerate(reader)]
+        except csv.Error as e:  # e.g. a field beyond csv's size limit
+            raise TargetsError(f"{p} line {reader.line_num}: not readable CSV ({e})") from None
     if not raw:
         raise TargetsError(f"{p}: no data rows")
 
@@ -210,6 +227,11 @@ def load_targets(path: str | Path | None = None) -> Targets:
         return out
 
     entries = {}
+    for key, e in sorted(parsed.items()):
+        m, s = resolve(key, ())
+        if not (math.isfinite(m) and math.isfinite(s)):
+            raise TargetsError(f"{p} line {e['line']} (walk {key[0]}, {key[1]}): resolves to mean {m}, sd {s}, "
+                               "not finite (the relative factors multiply beyond the float range)")
     for key, e in sorted(parsed.items(), key=lambda kv: (STATISTICS.index(kv[0][1]), kv[0][0])):
         m, s = resolve(key, ())
         rel = e["rel"] is not None
@@ -218,18 +240,21 @@ def load_targets(path: str | Path | None = None) -> Targets:
     return Targets(p, entries)
 
 
+# Plain decimals only: Python's int()/float() also take 1_000, non-ASCII digits, inf and nan.
+_INT = re.compile(r"[+-]?[0-9]+")
+_FLOAT = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?")
+
+
 def _int(text: str, where: str) -> int:
-    try:
-        return int(text)
-    except ValueError:
-        raise TargetsError(f"{where}: {text!r} is not an integer") from None
+    if not _INT.fullmatch(text):
+        raise TargetsError(f"{where}: {text!r} is not an integer (plain digits, e.g. 3)")
+    return int(text)
 
 
 def _float(text: str, where: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise TargetsError(f"{where}: {text!r} is not a number") from None
+    if not _FLOAT.fullmatch(text):
+        raise TargetsError(f"{where}: {text!r} is not a number (a plain decimal, e.g. 0.12 or 1.2e-1)")
+    v = float(text)
     if not math.isfinite(v):
         raise TargetsError(f"{where}: {text!r} is not a finite number")
     return v

@@ -1,0 +1,72 @@
+"""Checks that an output path can be written, before any work is done.
+
+Every command that writes (``world``, ``view``, ``reproduce``, ``fit``, ``ringtest``) calls
+:func:`check_output` on its ``--out`` first, so a typo costs an error message, not a finished
+simulation whose results cannot be saved. Only the path itself is checked here; whether an
+existing, non-empty run folder may be reused is the experiment runner's rule.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+from neuroant.errors import NeuroantError
+
+
+class OutputPathError(NeuroantError, ValueError):
+    """An output path names a file where a folder is needed, lies under a file, or is not writable."""
+
+
+def _existing_ancestor(path: Path) -> Path:
+    p = path
+    while not p.exists():
+        if p.parent == p:
+            break
+        p = p.parent
+    return p
+
+
+def check_output(path: str | Path, kind: str, flag: str = "--out") -> Path:
+    """``path`` as a :class:`Path` if a ``kind`` (``'file'`` or ``'dir'``) can be written there.
+
+    Raises :class:`OutputPathError` naming ``flag`` and the path when a folder is wanted and
+    ``path`` is an existing file (or the reverse), when a parent is a file, or when the nearest
+    existing folder is not writable. Nothing is created.
+    """
+    if kind not in ("file", "dir"):
+        raise ValueError(f"kind must be 'file' or 'dir', got {kind!r}")
+    p = Path(path)
+    if not str(path).strip():
+        raise OutputPathError(f"{flag}: the path is empty")
+    if kind == "dir" and p.exists() and not p.is_dir():
+        raise OutputPathError(f"{flag} {p}: is an existing file, not a folder")
+    if kind == "file" and p.is_dir():
+        raise OutputPathError(f"{flag} {p}: is a folder, not a file name")
+    anc = _existing_ancestor(p if kind == "dir" else p.parent)
+    if not anc.is_dir():
+        raise OutputPathError(f"{flag} {p}: {anc} is a file, so nothing can be created under it")
+    target = p if p.exists() else anc
+    if not os.access(target, os.W_OK | (os.X_OK if target.is_dir() else 0)):
+        raise OutputPathError(f"{flag} {p}: {target} is not writable")
+    return p
+
+
+def check_run_record(out_dir: str | Path, flag: str = "--out") -> None:
+    """Refuse ``--resume`` into a folder whose ``state.json`` is not a JSON object.
+
+    The runner reads the record with ``state.get(...)``; anything but an object (``[]``, a
+    number) would escape as an AttributeError. (The natural home of this check is the runner's
+    own reading of the record.)
+    """
+    state = Path(out_dir) / "state.json"
+    if not state.is_file():
+        return
+    try:
+        data = json.loads(state.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as e:  # UnicodeDecodeError is a ValueError
+        raise OutputPathError(f"{flag} {out_dir}: {state} is not a readable run record ({e})") from e
+    if not isinstance(data, dict):
+        raise OutputPathError(f"{flag} {out_dir}: {state} must hold a JSON object (a run record), "
+                              f"got {type(data).__name__}")
