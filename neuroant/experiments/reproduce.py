@@ -243,14 +243,17 @@ def prepare(
         n_agents = (load_overlay("quick").agents or DEFAULT_AGENTS) if quick else DEFAULT_AGENTS
     if isinstance(n_agents, bool) or not isinstance(n_agents, int) or n_agents < 1:
         raise ReproduceError(f"--agents must be an integer >= 1, got {n_agents!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int):
-        raise ReproduceError(f"--seed must be an integer, got {seed!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ReproduceError(f"--seed must be an integer >= 0, got {seed!r}")
     if world not in (None, "default", "empty") and not Path(world).is_file():
         raise ReproduceError(f"--world {world}: no such file")
     built = build_presets(presets, quick, config_path)
     from neuroant.world import resolve_world_name
 
     for p in built.values():
+        if p.model.walks.n_walks > len(WALK_LABELS):  # the analysis labels walks LW1..LW8: fail before simulating
+            raise ReproduceError(f"preset {p.name!r}: walks.n_walks = {p.model.walks.n_walks}: reproduce analyses "
+                                 f"at most {len(WALK_LABELS)} walks")
         name = resolve_world_name(world, p.experiment.world)
         if name not in ("default", "empty") and not Path(name).is_file():
             raise ReproduceError(f"preset {p.name!r}: experiment.world = {name!r}: no such file")

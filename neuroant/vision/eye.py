@@ -8,6 +8,9 @@ wrappers.
 
 from __future__ import annotations
 
+import logging
+import math
+
 import torch
 
 from neuroant.vision.geometry import (
@@ -21,6 +24,11 @@ from neuroant.vision.geometry import (
 from neuroant.vision.kernel import RasterKernel, load_kernel, resolve_backend
 from neuroant.vision.render import Stages, coverage_chunks, prepare_vertices, sky_mask
 from neuroant.vision.zernike import check_n_max, encode_coverage, zernike_orders
+
+LOG = logging.getLogger(__name__)
+#: The renderer works in float32: beyond this distance from the origin (10 km; float32 spacing
+#: 1 mm) views lose accuracy (UTM-like 5e6 m: 0.5 m spacing, ~5% error in the amplitudes).
+FAR_COORDINATE_M = 1e4
 
 
 class Eye:
@@ -60,7 +68,9 @@ class Eye:
         self.spec = PanoramaSpec(deg_per_px, el_min_deg, el_max_deg, az_fov_deg)
         self.eye_height_m = check_eye_height(eye_height_m)
         self.n_max = check_n_max(n_max)
-        self._verts = prepare_vertices(check_world(world), self.eye_height_m)
+        tri = check_world(world)
+        _warn_far(tri)
+        self._verts = prepare_vertices(tri, self.eye_height_m)
         self._m = zernike_orders(self.n_max)[1].to(torch.float32)
         self.backend = resolve_backend(backend)
         self._stages = Stages(compile and self.backend == "torch")
@@ -78,6 +88,8 @@ class Eye:
         """
         check_positions(xy)
         check_heading(heading_rad, xy.shape[0])
+        # wrap in float64 before the renderer's float32: 1e6 rad cast first is off by ~0.03 rad
+        heading_rad = torch.remainder(heading_rad.detach().to(torch.float64) + math.pi, 2 * math.pi) - math.pi
         sky = torch.empty(xy.shape[0], self.spec.n_rows, self.spec.n_cols, dtype=torch.bool)
         for views, cov in self._coverage_chunks(xy, heading_rad):
             sky[views] = sky_mask(cov, self.spec)
@@ -119,6 +131,18 @@ class Eye:
             raise VisionInputError(
                 f"Zernike encodings need az_fov_deg=360 (the disc wrap covers a full turn), got {self.spec.az_fov_deg}"
             )
+
+
+def _warn_far(tri: torch.Tensor) -> None:
+    """Log a warning when the world lies far from the origin (the nest), where float32 is coarse."""
+    if tri.shape[0] == 0:
+        return
+    far = float(tri[:, :, :2].detach().abs().max())
+    if far > FAR_COORDINATE_M:
+        spacing = float(torch.finfo(torch.float32).eps) * far
+        LOG.warning("world coordinates reach %.3g m from the origin; the renderer works in float32 "
+                    "(%.2g m resolution there): re-centre the world on the nest (subtract the nest's "
+                    "x, y from every vertex) for accurate views", far, spacing)
 
 
 def render_sky(

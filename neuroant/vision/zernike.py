@@ -111,9 +111,17 @@ def disc_moments(disc_sky: torch.Tensor, n_max: int = 16) -> torch.Tensor:
     return torch.complex(flat @ k_re.view(k_re.shape[0], -1).T, flat @ k_im.view(k_im.shape[0], -1).T)
 
 
+#: Highest order :func:`_radial` evaluates exactly: its factorial sum in float64 loses |R_nm| <= 1
+#: to cancellation from n = 46 (|R| reaches 1.8 at 46, 73 at 50).
+MAX_N_MAX = 45
+
+
 def check_n_max(n_max) -> int:
     if not isinstance(n_max, int) or isinstance(n_max, bool) or n_max < 0:
         raise VisionInputError(f"n_max must be a non-negative int, got {n_max!r}")
+    if n_max > MAX_N_MAX:
+        raise VisionInputError(f"n_max = {n_max} exceeds {MAX_N_MAX}, the highest Zernike order computed "
+                               "accurately in float64 (the default is 16)")
     return n_max
 
 

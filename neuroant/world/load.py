@@ -28,6 +28,8 @@ def load_world(name: str | Path | None = None, seed: int = 0) -> World:
     """The world ``name`` (``None`` means ``'default'``); ``seed`` seeds the procedural default world."""
     name = DEFAULT if name is None else str(name)
     if name == DEFAULT:
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise WorldError(f"default world: seed = {seed!r} must be an integer >= 0")
         return default_world(seed)
     if name == EMPTY:
         return World.empty()

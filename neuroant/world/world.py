@@ -21,6 +21,7 @@ Formats (:meth:`World.load` dispatches by extension, :meth:`World.save` writes):
 
 from __future__ import annotations
 
+import io
 import json
 import math
 from dataclasses import dataclass, field
@@ -184,9 +185,10 @@ class World:
         path = Path(path)
         _require_file(path)
         try:
-            geom = trimesh.load(str(path), process=False, maintain_order=True)
+            geom = trimesh.load(_mesh_source(path), file_type=path.suffix.lower().lstrip("."),
+                                process=False, maintain_order=True)
         except Exception as exc:
-            raise WorldError(f"{path}: trimesh could not read it ({exc})") from exc
+            raise WorldError(f"{path}: trimesh could not read it ({type(exc).__name__}: {exc})") from exc
         if isinstance(geom, trimesh.Scene):
             parts = []
             for node in sorted(geom.graph.nodes_geometry):  # sorted: trimesh's order is not stable
@@ -358,6 +360,23 @@ class World:
             bush_height_m=_range(z_top[bush]),
             max_azimuth_gap_deg=float(gaps.max()),
         )
+
+
+def _mesh_source(path: Path):
+    """What trimesh reads: the path, or for OBJ its decoded text.
+
+    trimesh decodes non-UTF-8 text with the optional ``charset_normalizer`` and fails without
+    it ("No module named 'charset_normalizer'"); OBJ is ASCII apart from comments and names,
+    so Latin-1 (which decodes any byte) is a safe fallback and needs no extra dependency.
+    """
+    if path.suffix.lower() != ".obj":
+        return str(path)
+    data = path.read_bytes()
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError:
+        text = data.decode("latin-1")
+    return io.StringIO(text)
 
 
 def _read_npz(path: Path) -> dict:
