@@ -153,7 +153,8 @@ def _run(settings: FitSettings, out: Path, eye, resume: bool, progress: bool, gr
         from tqdm.auto import tqdm
 
         bar = tqdm(total=settings.steps, initial=start, desc=f"fit ({settings.agents} agents x {group.world_size} proc)"
-                   if group.world_size > 1 else f"fit ({settings.agents} agents)", unit="it")  # fmt: skip
+                   if group.world_size > 1 else f"fit ({settings.agents} agents)", unit="it",
+                   disable=None)  # fmt: skip -- None: no bar when stderr is not a terminal (log files)
         if history:
             bar.set_postfix(loss=f"{history[-1]['loss']:.4g}")
 

@@ -189,20 +189,13 @@ class World:
                                 process=False, maintain_order=True)
         except Exception as exc:
             raise WorldError(f"{path}: trimesh could not read it ({type(exc).__name__}: {exc})") from exc
-        if isinstance(geom, trimesh.Scene):
-            parts = []
-            for node in sorted(geom.graph.nodes_geometry):  # sorted: trimesh's order is not stable
-                transform, name = geom.graph[node]
-                g = geom.geometry[name]
-                if not isinstance(g, trimesh.Trimesh):
-                    raise WorldError(f"{path}: scene geometry {name!r} is a {type(g).__name__}, not a triangle mesh")
-                v = trimesh.transform_points(np.asarray(g.triangles, np.float64).reshape(-1, 3), transform)
-                parts.append(v.reshape(-1, 3, 3))
-            tri = np.concatenate(parts) if parts else np.zeros((0, 3, 3))
-        elif isinstance(geom, trimesh.Trimesh):
-            tri = np.asarray(geom.triangles, np.float64).reshape(-1, 3, 3)
-        else:
-            raise WorldError(f"{path}: holds a {type(geom).__name__}, not a triangle mesh")
+        try:  # a malformed file (vertices without 3 coordinates, faces out of range) fails here
+            tri = _mesh_triangles(geom, path)
+        except WorldError:
+            raise
+        except (ValueError, IndexError, TypeError) as exc:
+            raise WorldError(f"{path}: not a valid triangle mesh (vertices need x y z, faces 3 valid "
+                             f"vertex indices): {exc}") from exc
         if len(tri) == 0:
             raise WorldError(f"{path}: the mesh has no triangles")
         t = torch.tensor(tri, dtype=torch.float64)  # a copy: trimesh's arrays are read-only
@@ -360,6 +353,27 @@ class World:
             bush_height_m=_range(z_top[bush]),
             max_azimuth_gap_deg=float(gaps.max()),
         )
+
+
+def _mesh_triangles(geom, path: Path) -> np.ndarray:
+    """(T, 3, 3) float64 triangles of what trimesh loaded: a mesh, or a scene's meshes by node name."""
+    import trimesh
+
+    if isinstance(geom, trimesh.Scene):
+        parts = []
+        for node in sorted(geom.graph.nodes_geometry):  # sorted: trimesh's order is not stable
+            transform, name = geom.graph[node]
+            g = geom.geometry[name]
+            if not isinstance(g, trimesh.Trimesh):
+                raise WorldError(f"{path}: scene geometry {name!r} is a {type(g).__name__}, not a triangle mesh")
+            v = trimesh.transform_points(np.asarray(g.triangles, np.float64).reshape(-1, 3), transform)
+            parts.append(v.reshape(-1, 3, 3))
+        tri = np.concatenate(parts) if parts else np.zeros((0, 3, 3))
+    elif isinstance(geom, trimesh.Trimesh):
+        tri = np.asarray(geom.triangles, np.float64).reshape(-1, 3, 3)
+    else:
+        raise WorldError(f"{path}: holds a {type(geom).__name__}, not a triangle mesh")
+    return tri
 
 
 def _mesh_source(path: Path):
