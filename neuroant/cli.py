@@ -224,12 +224,24 @@ _EXTRA_COMMANDS = {
 }
 
 
+class _StderrHandler(logging.StreamHandler):
+    """Writes to the current ``sys.stderr`` (not the one at creation: tests and tools swap it)."""
+
+    @property
+    def stream(self):
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, value) -> None:
+        pass
+
+
 def configure_logging(quiet: int = 0, verbose: int = 0) -> int:
     """Level of the package logger ``neuroant``: INFO, -q WARNING, -qq ERROR, -v DEBUG. Returns it."""
     level = logging.INFO + 10 * min(quiet, 2) - 10 * min(verbose, 1)
     LOG.setLevel(level)
     if not any(getattr(h, "_neuroant_cli", False) for h in LOG.handlers):
-        handler = logging.StreamHandler()  # sys.stderr at emit time (pytest's capsys swaps it)
+        handler = _StderrHandler()
         handler.setFormatter(logging.Formatter("neuroant: %(levelname)s: %(message)s"))
         handler._neuroant_cli = True
         LOG.addHandler(handler)
@@ -251,6 +263,10 @@ def _check_common(args: argparse.Namespace) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    if not sys.stderr.isatty():
+        # tqdm's \r updates would litter a log file. tqdm reads TQDM_* defaults when it is first
+        # imported, so this comes first: building the parser imports the subcommands' modules.
+        os.environ.setdefault("TQDM_DISABLE", "1")
     import torch
 
     args = build_parser().parse_args(argv)
@@ -261,8 +277,6 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     torch.set_num_threads(threads)
     LOG.debug("torch intra-op threads: %d", threads)
-    if not sys.stderr.isatty():  # tqdm's \r updates would litter a log file; explicit bars still win
-        os.environ.setdefault("TQDM_DISABLE", "1")
     try:
         _check_common(args)
         return int(args.func(args) or 0)
