@@ -62,6 +62,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         resume=args.resume,
         config_path=args.config,
         progress=not args.no_progress,
+        overwrite=args.overwrite,
     )
     return 0
 
@@ -98,6 +99,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--quick", action="store_true", help="apply the quick overlay (neuroant/experiments/configs/quick.toml): first looks and tests, well under a minute")
     r.add_argument("--resume", action="store_true", help="continue an interrupted run from its last finished stage")
+    r.add_argument("--overwrite", action="store_true", help="delete the outputs of a previous run in --out and start afresh")
     r.add_argument("--no-progress", action="store_true", help="no progress bars")
     r.set_defaults(func=_cmd_reproduce)
 
@@ -109,7 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
 # Subcommands defined next to their code: name -> (module with add_parser(sub, name, help), help)
 _EXTRA_COMMANDS = {
     "fit": ("fit.cli", "fit Learning-Vector constants to ethological statistics"),
-    "ringtest": ("neuroant.ringtest", "compare vector-sum and ring-attractor fusion"),
+    "ringtest": ("neuroant.experiments.ringtest", "compare vector-sum and ring-attractor fusion"),
 }
 
 
@@ -128,6 +130,12 @@ def main(argv: list[str] | None = None) -> int:
     except (NeuroantError, ValueError, FileNotFoundError) as e:  # bad input: a clear message, not a traceback
         print(f"neuroant {args.command}: error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt as e:  # Ctrl-C: one line (what finished, how to continue), the shell's 130
+        from neuroant.experiments.outputs import interrupt_line
+
+        print(f"neuroant {args.command}: {interrupt_line(e, 'neuroant', sys.argv[1:] if argv is None else argv)}",
+              file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -37,6 +37,7 @@ from neuroant.experiments.config import (
     load_experiment,
     load_overlay,
 )
+from neuroant.experiments.outputs import check_out_dir
 from neuroant.experiments.runner import Runner, world_identity
 from neuroant.sim.homing import homing_test
 from neuroant.sim.records import WalkRecord
@@ -44,6 +45,8 @@ from neuroant.sim.walks import run_learning_walks
 
 WALK_LABELS = ("LW1", "LW2", "LW3", "LW4", "LW5", "LW6", "LW7", "LW8")
 DEFAULT_AGENTS = 10
+#: The files a run writes besides the runner's own (what ``--overwrite`` may delete; see :mod:`.outputs`).
+LAYOUT = ("figures/*.png", "metrics.json", "walks.csv", "homing.csv", "report.md")
 
 
 class ReproduceError(NeuroantError, ValueError):
@@ -236,9 +239,14 @@ def stage_list(setup: Setup) -> list[tuple[str, Callable[[], Any]]]:
 
 def prepare(
     out_dir: str | Path, world: str | None, n_agents: int | None, presets: list[str] | None, seed: int,
-    quick: bool, resume: bool, config_path: str | Path | None, progress: bool,
+    quick: bool, resume: bool, config_path: str | Path | None, progress: bool, overwrite: bool = False,
 ) -> Setup:
-    """Check the inputs (the one place), build the configs and the runner (refusing a mismatched resume)."""
+    """Check the inputs (the one place), build the configs and the runner (refusing a mismatched resume).
+
+    ``--out`` is checked first and the runner (which creates it, or clears it with ``overwrite``)
+    is built last, so bad inputs neither compute nor delete anything, nor leave a folder behind.
+    """
+    check_out_dir(out_dir, resume, overwrite, LAYOUT)
     if n_agents is None:
         n_agents = (load_overlay("quick").agents or DEFAULT_AGENTS) if quick else DEFAULT_AGENTS
     if isinstance(n_agents, bool) or not isinstance(n_agents, int) or n_agents < 1:
@@ -255,7 +263,8 @@ def prepare(
         if name not in ("default", "empty") and not Path(name).is_file():
             raise ReproduceError(f"preset {p.name!r}: experiment.world = {name!r}: no such file")
     settings = run_settings(built, world, n_agents, seed, quick, lambda w: resolve_world_name(world, w))
-    runner = Runner(out_dir, settings, resume=resume, progress=progress, world_spec=world)
+    runner = Runner(out_dir, settings, resume=resume, progress=progress, world_spec=world, overwrite=overwrite,
+                    layout=LAYOUT)
     return Setup(Path(out_dir), n_agents, seed, quick, world, built, runner)
 
 
@@ -269,6 +278,7 @@ def reproduce(
     resume: bool = False,
     config_path: str | Path | None = None,
     progress: bool = True,
+    overwrite: bool = False,
 ) -> dict:
     """Run the experiments and write ``figures/``, ``metrics.json``, ``walks.csv``, ``homing.csv``, ``report.md``.
 
@@ -278,6 +288,8 @@ def reproduce(
         presets: preset names (default: all, in :data:`PRESETS` order).
         quick: apply the ``configs/quick.toml`` overlay.
         resume: continue the finished stages of an interrupted run with the same inputs.
+        overwrite: delete a previous run's outputs in ``out_dir`` first (without it and without
+            ``resume`` a non-empty ``out_dir`` is refused).
         config_path: a TOML/YAML config to start from (model sections, optional ``[experiment]``).
 
     Returns the metrics dict (also in ``metrics.json``).
@@ -285,24 +297,26 @@ def reproduce(
     from neuroant.experiments.reproduce_analysis import HOMING_COLUMNS, analyse
     from neuroant.experiments.reproduce_report import figures, report
 
-    setup = prepare(out_dir, world, n_agents, presets, seed, quick, resume, config_path, progress)
+    setup = prepare(out_dir, world, n_agents, presets, seed, quick, resume, config_path, progress, overwrite)
     runner = setup.runner
     stages = stage_list(setup)
     t0 = time.perf_counter()
     bar = runner.bar(len(stages) + 3, "reproduce")
-    runner.run_stages(stages, bar)
-    analysis = analyse(setup)
-    runner.write_csv("walks.csv", analysis["walk_rows"])
-    runner.write_csv("homing.csv", analysis["homing_rows"], columns=HOMING_COLUMNS)
-    bar.update(1)
-    figs = figures(setup, analysis)
-    bar.update(1)
-    wall = time.perf_counter() - t0
-    metrics = analysis["metrics"]
-    metrics["figures"] = figs
-    metrics["wall_time_s"] = wall
-    runner.write_json("metrics.json", metrics)
-    report(setup, analysis, figs, wall)
-    bar.update(1)
-    bar.close()
+    with runner, bar:  # Ctrl-C: RunInterrupted (what finished); a failed start: no folder left
+        runner.run_stages(stages, bar)
+        analysis = analyse(setup)
+        runner.write_csv("walks.csv", analysis["walk_rows"])
+        runner.write_csv("homing.csv", analysis["homing_rows"], columns=HOMING_COLUMNS)
+        bar.update(1)
+        figs = figures(setup, analysis)
+        runner.record(*(setup.out_dir / f for f in figs.values()))
+        bar.update(1)
+        wall = time.perf_counter() - t0
+        metrics = analysis["metrics"]
+        metrics["figures"] = figs
+        metrics["wall_time_s"] = wall
+        metrics["stage_wall_s"] = runner.stage_wall_all_runs_s
+        runner.write_json("metrics.json", metrics)
+        runner.record(report(setup, analysis, figs, wall))
+        bar.update(1)
     return metrics

@@ -7,7 +7,11 @@
   :class:`StageError` naming it and never runs code.
 - :func:`fingerprint`: a digest of every input (configs, seed, agents, world files, version);
   ``--resume`` with other inputs is refused with a message naming the settings that differ.
-- :class:`Runner`: owns the store, a cached world/eye factory, progress bars and atomic writers.
+- :class:`Runner`: owns the store, a cached world/eye factory (``eye_factory`` hook), progress
+  bars, per-stage wall times (kept in ``state.json`` across resumes) and atomic writers; it
+  checks ``--out`` first (:mod:`.outputs`: refuse a non-empty folder without ``--resume`` or
+  ``--overwrite``), and as a context manager turns a Ctrl-C into :class:`RunInterrupted` saying
+  what finished, and removes the folder a failed start created.
 
 An interrupted run resumed gives the same result as an uninterrupted one because every stage is
 a pure function of the fingerprinted inputs and of earlier stages, which are reloaded from disk.
@@ -33,9 +37,11 @@ from neuroant.analysis.report import (
     write_csv,
 )
 from neuroant.errors import NeuroantError
+from neuroant.experiments.outputs import RunInterrupted, check_out_dir, clear_outputs, remove_if_empty
 
 __all__ = [
     "ResumeError",
+    "RunInterrupted",
     "Runner",
     "StageError",
     "StageStore",
@@ -152,7 +158,8 @@ class StageStore:
             self.fingerprint = _digest(self.settings)
         else:
             self.settings, self.fingerprint = None, str(fingerprint)
-        self.done: dict[str, dict[str, str]] = {}
+        self.done: dict[str, dict[str, Any]] = {}
+        self.outputs: list[str] = []  # files written besides the stages (what --overwrite removes)
         if resume and self.state_path.exists():
             self.done = self._resumable(out_dir)
         self._write_state()
@@ -168,6 +175,8 @@ class StageStore:
             raise ResumeError(f"{out_dir} holds a run with other settings{why}; "
                               "use another --out or run without --resume")
         done = {}
+        old_outputs = state.get("outputs", [])
+        self.outputs = [o for o in old_outputs if isinstance(o, str)] if isinstance(old_outputs, list) else []
         for name, entry in state.get("done", {}).items():
             if not (isinstance(entry, dict) and isinstance(entry.get("file"), str) and isinstance(entry.get("sha256"), str)):
                 raise StageError(f"{self.state_path}: the record of stage {name!r} has no file and sha256")
@@ -176,7 +185,7 @@ class StageStore:
         return done
 
     def _write_state(self) -> None:
-        state = {"fingerprint": self.fingerprint, "done": self.done, "version": __version__}
+        state = {"fingerprint": self.fingerprint, "done": self.done, "outputs": self.outputs, "version": __version__}
         if self.settings is not None:
             state["settings"] = self.settings
         atomic_write_json(self.state_path, state)
@@ -209,8 +218,20 @@ class StageStore:
         check_plain(payload, str(path))
         return payload
 
-    def save(self, name: str, payload: Any) -> None:
-        """Save ``payload`` (plain data, checked) as stage ``name`` atomically, then record it."""
+    def wall_s(self) -> dict[str, float]:
+        """Compute time of each finished stage, whichever run computed it."""
+        return {n: float(e["wall_s"]) for n, e in self.done.items() if isinstance(e.get("wall_s"), int | float)}
+
+    def record_output(self, rel: str | Path) -> None:
+        """Note a file written in the run folder (relative path), so ``--overwrite`` removes it."""
+        rel = Path(rel).as_posix()
+        if rel not in self.outputs:
+            self.outputs.append(rel)
+            self._write_state()
+
+    def save(self, name: str, payload: Any, wall_s: float | None = None) -> None:
+        """Save ``payload`` (plain data, checked) as stage ``name`` atomically, then record it
+        (with ``wall_s``, its compute time, if given)."""
         check_plain(payload, f"stage {name!r}")
         buf = io.BytesIO()
         torch.save(payload, buf)
@@ -218,14 +239,17 @@ class StageStore:
         fname = f"{name}.pt"
         atomic_write_bytes(self.dir / fname, data)
         self.done[name] = {"file": fname, "sha256": hashlib.sha256(data).hexdigest()}
+        if wall_s is not None:
+            self.done[name]["wall_s"] = float(wall_s)
         self._write_state()
 
     def run(self, name: str, fn: Callable[[], Any]) -> Any:
-        """Stage ``name``: loaded if finished, else computed by ``fn()`` and saved."""
+        """Stage ``name``: loaded if finished, else computed by ``fn()`` and saved with its wall time."""
         if self.has(name):
             return self.load(name)
+        t0 = time.perf_counter()
         payload = fn()
-        self.save(name, payload)
+        self.save(name, payload, wall_s=time.perf_counter() - t0)
         return payload
 
 
@@ -262,25 +286,75 @@ class Runner:
     """One experiment run in ``out_dir``: its stage store, worlds and eyes, progress and outputs.
 
     Args:
-        out_dir: output directory (created).
-        settings: every input of the run (see :func:`fingerprint`), JSON-able.
+        out_dir: output directory (created; checked first by :func:`.outputs.check_out_dir`).
+        settings: every input of the run (see :func:`fingerprint`), a JSON-able mapping: a refused
+            resume names the settings that differ.
         resume: continue the finished stages of a run with the same settings.
+        overwrite: delete what a previous run in ``out_dir`` wrote (its layout only) and start afresh.
         progress: show progress bars.
         world_spec: the command line's ``--world`` (None: each experiment's own ``world``).
+        eye_factory: ``(world, grid_spacing_m, config) -> eye`` (``amplitudes(xy)``, ``rotated(rad)``);
+            default :class:`~neuroant.vision.WorldView`. Tests pass a synthetic eye; its name is
+            part of the fingerprint.
+        layout: the experiment's output files (glob patterns relative to ``out_dir``).
+
+    Use it as a context manager around the run: a Ctrl-C becomes :class:`RunInterrupted` (what
+    finished), and a run that fails before any stage finished removes the folder it created.
     """
 
     def __init__(self, out_dir: str | Path, settings: Mapping, resume: bool = False, progress: bool = True,
-                 world_spec: str | None = None):
+                 world_spec: str | None = None, overwrite: bool = False,
+                 eye_factory: Callable[[Any, float, Any], Any] | None = None, layout: Sequence[str] = ()):
         self.out_dir = Path(out_dir)
+        self.layout = tuple(layout)
+        existed = check_out_dir(self.out_dir, resume, overwrite, self.layout)
+        if overwrite and existed:
+            clear_outputs(self.out_dir, self.layout)
+        self._created = not existed
         self.out_dir.mkdir(parents=True, exist_ok=True)
+        if eye_factory is not None:
+            settings = {**settings, "eye_factory": getattr(eye_factory, "__qualname__", type(eye_factory).__name__)}
         self.store = StageStore(self.out_dir, settings, resume)
         self.progress = progress
         self.world_spec = world_spec
+        self.eye_factory = eye_factory
         self.stage_wall_s: dict[str, float] = {}  # compute time of the stages run (not loaded) now
+        self.planned: list[str] = []  # the stages of the run, once run_stages is called
         self._worlds: dict[tuple[str, int], Any] = {}
         self._eyes: dict[tuple[int, float, float], Any] = {}
         self.n_worlds_loaded = 0
         self.n_eyes_built = 0
+
+    # ---- the run as a context: interrupts and failed starts -----------------------------------
+    def __enter__(self) -> "Runner":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> bool:
+        if exc_type is None:
+            return False
+        if self._created and not self.store.done:  # nothing to resume: leave no folder behind
+            clear_outputs(self.out_dir, self.layout)
+            for d in (self.store.dir, self.out_dir):
+                remove_if_empty(d)
+        if issubclass(exc_type, KeyboardInterrupt) and not isinstance(exc, RunInterrupted):
+            raise RunInterrupted(self.finished(), self.out_dir) from None
+        return False
+
+    def finished(self) -> str:
+        """What this run folder holds so far, in words (the Ctrl-C message)."""
+        done = [n for n in self.planned if self.store.has(n)] if self.planned else self.store.names()
+        total = len(self.planned) or len(done)
+        if not done:
+            return "no stage finished"
+        if self.planned and len(done) == total:
+            return f"all {total} stages finished, the outputs were not all written"
+        shown = ", ".join(done[-3:])
+        return f"{len(done)} of {total} stages finished ({'..., ' if len(done) > 3 else ''}{shown})"
+
+    @property
+    def stage_wall_all_runs_s(self) -> dict[str, float]:
+        """Compute time of every finished stage, including those an earlier (interrupted) run computed."""
+        return self.store.wall_s()
 
     # ---- worlds and eyes ---------------------------------------------------------------------
     def world_name(self, config_world: str = "default") -> str:
@@ -309,13 +383,17 @@ class Runner:
         ``spacing_m``: amplitude-grid spacing (m); default ``config.vision.grid_spacing_m``
         (0 = exact views). Rotated worlds: ``runner.eye(...).rotated(rad)`` shares the cache.
         """
-        from neuroant.vision import WorldView
-
         h = float(config.vision.eye_height_m)
         s = float(config.vision.grid_spacing_m if spacing_m is None else spacing_m)
         key = (id(world), h, s)
         if key not in self._eyes:
-            self._eyes[key] = (world, WorldView(world, eye_height_m=h, grid_spacing_m=s))  # world kept: id stays unique
+            if self.eye_factory is not None:
+                eye = self.eye_factory(world, s, config)
+            else:
+                from neuroant.vision import WorldView
+
+                eye = WorldView(world, eye_height_m=h, grid_spacing_m=s)
+            self._eyes[key] = (world, eye)  # world kept: its id stays unique
             self.n_eyes_built += 1
         return self._eyes[key][1]
 
@@ -326,13 +404,13 @@ class Runner:
 
     def run_stages(self, stages: Sequence[tuple[str, Callable[[], Any]]], bar=None) -> None:
         """Run (or reload) each ``(name, fn)`` in order; ``bar`` advances one per stage."""
+        self.planned = [name for name, _ in stages]
         for name, fn in stages:
             if bar is not None:
                 bar.set_postfix_str(name)
             if not self.store.has(name):
-                t0 = time.perf_counter()
                 self.store.run(name, fn)
-                self.stage_wall_s[name] = time.perf_counter() - t0
+                self.stage_wall_s[name] = self.store.done[name]["wall_s"]
             if bar is not None:
                 bar.update(1)
 
@@ -346,11 +424,19 @@ class Runner:
     def path(self, rel: str | Path) -> Path:
         return self.out_dir / rel
 
+    def record(self, *paths: str | Path) -> None:
+        """Note files an experiment wrote itself (figures, a report: paths under ``out_dir``) in the run record."""
+        for p in map(Path, paths):
+            self.store.record_output(p.resolve().relative_to(self.out_dir.resolve()))
+
     def write_json(self, rel: str | Path, obj: Any) -> Path:
+        self.store.record_output(rel)
         return atomic_write_json(self.path(rel), obj)
 
     def write_text(self, rel: str | Path, text: str) -> Path:
+        self.store.record_output(rel)
         return atomic_write_text(self.path(rel), text)
 
     def write_csv(self, rel: str | Path, rows: Sequence[Mapping], columns: Iterable[str] | None = None) -> Path:
+        self.store.record_output(rel)
         return write_csv(self.path(rel), rows, columns=None if columns is None else list(columns))
