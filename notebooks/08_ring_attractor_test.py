@@ -14,12 +14,12 @@
 # the cues enter as bumps, familiarity shifts the bump from the homing to the learning direction,
 # and the fan-shaped body steers. `neuroant ringtest` runs the same agents with both fusions and
 # asks whether anything an ant does would tell them apart. This notebook runs it through its
-# Python API (`neuroant.ringtest.run_ringtest`) and reads the results. `NEUROANT_QUICK=1` runs a
+# Python API (`neuroant.experiments.ringtest.run_ringtest`) and reads the results. `NEUROANT_QUICK=1` runs a
 # tiny configuration (2 agents, 2 short walks); the full run is
 # `neuroant ringtest --world ../shared/worlds/World.mat --agents 10`.
 
 # %%
-from neuroant import ringtest as rt
+import neuroant.experiments.ringtest as rt
 from neuroant.config import ModelConfig
 from neuroant.notebook import notebook_session
 

@@ -11,7 +11,7 @@ import pytest
 import torch
 from helpers import SyntheticEye, same
 
-from neuroant import ringtest as rt
+import neuroant.experiments.ringtest as rt
 from neuroant.analysis.agreement import AgreementError
 from neuroant.analysis.report import to_jsonable
 from neuroant.analysis.statistics import StatisticsError
@@ -19,8 +19,8 @@ from neuroant.brain import MushroomBody
 from neuroant.config import ModelConfig
 from neuroant.sim import random as rng
 from neuroant.sim.homing import homing_test
-from neuroant.sim.records import SimError
 from neuroant.sim.policies import WALK_STREAMS
+from neuroant.sim.records import SimError
 from neuroant.sim.walks import run_learning_walks
 
 TINY = {

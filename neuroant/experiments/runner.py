@@ -37,7 +37,12 @@ from neuroant.analysis.report import (
     write_csv,
 )
 from neuroant.errors import NeuroantError
-from neuroant.experiments.outputs import RunInterrupted, check_out_dir, clear_outputs, remove_if_empty
+from neuroant.experiments.outputs import (
+    RunInterrupted,
+    check_out_dir,
+    clear_outputs,
+    remove_if_empty,
+)
 
 __all__ = [
     "ResumeError",
@@ -326,7 +331,7 @@ class Runner:
         self.n_eyes_built = 0
 
     # ---- the run as a context: interrupts and failed starts -----------------------------------
-    def __enter__(self) -> "Runner":
+    def __enter__(self):
         return self
 
     def __exit__(self, exc_type, exc, tb) -> bool:

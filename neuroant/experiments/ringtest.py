@@ -33,16 +33,17 @@ The analyses are :mod:`neuroant.analysis.agreement`'s and :mod:`neuroant.analysi
 the figures :mod:`neuroant.analysis.figures.ring`'s, the report :mod:`neuroant.analysis.ring_report`'s;
 this module runs the experiment: configs, stages, analysis of the stored stages, CLI.
 
-The run is resumable stage by stage (``--resume``, :class:`neuroant.experiments.runner.StageStore`) and
-writes ``figures/*.png``, ``ringtest.json``, ``equivalence.csv`` and ``report.md`` atomically.
+The run is an experiment on :class:`neuroant.experiments.runner.Runner`: resumable stage by stage
+(``--resume``; a resume with other settings is refused naming them), ``--overwrite`` to start a
+used ``--out`` afresh, and it writes ``figures/*.png``, ``ringtest.json``, ``equivalence.csv`` and
+``report.md`` atomically. Its settings are TOML: ``configs/ringtest.toml`` (``[ringtest]``: agents,
+rotations, margin), and for ``--quick`` reproduce's ``quick.toml`` then ``ringtest_quick.toml``.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import hashlib
-import json
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -53,9 +54,11 @@ from typing import Any
 import numpy as np
 import torch
 
+# Several names below are unused here: re-exported, the ring test's analyses as one namespace
+# (tests and notebooks call rt.static_sweep, rt.replay_walks, rt.required_sample_size, ...).
 from neuroant import __version__
 from neuroant.analysis import measures as ms
-from neuroant.analysis.agreement import (  # noqa: F401 (re-exported: the ring test's analyses)
+from neuroant.analysis.agreement import (
     HOMING_BANDS,
     STATIC_RATIOS,
     WALK_MEASURES,
@@ -75,24 +78,32 @@ from neuroant.analysis.figures import (
     plot_static_sweep,
     plot_step_agreement,
 )
-from neuroant.analysis.measures import downwind_lean_m, inward_index  # noqa: F401 (re-exported)
-from neuroant.analysis.report import atomic_write_json, file_digest, write_csv
+from neuroant.analysis.measures import downwind_lean_m, inward_index
 from neuroant.analysis.ring_report import fmt, verdict, write_report
-from neuroant.analysis.statistics import (  # noqa: F401 (power_t_test, required_sample_size: re-exported)
+from neuroant.analysis.statistics import (
     equivalence_rows,
     power_t_test,
     prediction_row,
     required_sample_size,
 )
 from neuroant.brain import MushroomBody
-from neuroant.brain.central_complex import wrap_angle  # noqa: F401 (re-exported)
-from neuroant.config import ModelConfig
+from neuroant.brain.central_complex import wrap_angle
+from neuroant.config import ConfigError, ModelConfig
 from neuroant.errors import NeuroantError
-from neuroant.experiments.config import ExperimentConfig, load_config_file, load_overlay, load_preset
-from neuroant.experiments.runner import StageStore
+from neuroant.experiments.config import (
+    ExperimentConfig,
+    Overlay,
+    _read_packaged,
+    load_config_file,
+    load_overlay,
+    load_preset,
+    split_sections,
+)
+from neuroant.experiments.outputs import check_out_dir
+from neuroant.experiments.runner import Runner, world_identity
 from neuroant.sim.homing import HomingResult, homing_test
-from neuroant.sim.replay import StepReplay, replay_walk, replay_walks  # noqa: F401 (re-exported)
-from neuroant.sim.walks import (  # noqa: F401
+from neuroant.sim.replay import StepReplay, replay_walk, replay_walks
+from neuroant.sim.walks import (
     Brain,
     LearningWalkResult,
     continue_walks,
@@ -100,16 +111,8 @@ from neuroant.sim.walks import (  # noqa: F401
 )
 
 FUSIONS = {"vector": "vector_sum", "ring": "ring_attractor"}
-#: ``--quick``: reproduce's quick configuration (two walks) with a shorter first walk and a homing
-#: test whose releases (1-2 m) its 40-step budget can reach; for tests and first looks.
-_QUICK = load_overlay("quick").model
-QUICK_OVERRIDES_RINGTEST: dict[str, dict[str, Any]] = {
-    "walks": {**_QUICK["walks"], "first_planned_steps": 40, "first_scan_interval": 10},
-    "homing": {**_QUICK["homing"], "distances_m": [1, 2], "directions_deg": [0, 90, 180, 270]},
-}
-QUICK_AGENTS = 3
-DEFAULT_ROTATIONS_DEG = (90.0, 135.0)
-QUICK_ROTATIONS_DEG = (90.0,)
+#: The files a run writes besides the runner's own (what ``--overwrite`` may delete).
+LAYOUT = ("figures/*.png", "ringtest.json", "equivalence.csv", "report.md")
 
 
 class RingTestError(NeuroantError, ValueError):
@@ -117,21 +120,76 @@ class RingTestError(NeuroantError, ValueError):
 
 
 # ============================================================================================
-# Configs
+# Configs: configs/ringtest.toml, and for --quick quick.toml then configs/ringtest_quick.toml
 # ============================================================================================
+
+
+@dataclass(frozen=True)
+class RingTestSettings:
+    """The ``[ringtest]`` table: agents, rotations tested (deg), TOST margin (a fraction)."""
+
+    agents: int
+    rotations_deg: tuple[float, ...]
+    margin: float
+
+    def __post_init__(self) -> None:
+        if isinstance(self.agents, bool) or not isinstance(self.agents, int) or self.agents < 2:
+            raise RingTestError(f"--agents must be an int >= 2 (paired tests need two agents), got {self.agents!r}")
+        if isinstance(self.margin, bool) or not isinstance(self.margin, int | float) or not 0 < self.margin < 1:
+            raise RingTestError(f"--margin must lie in (0, 1), got {self.margin}")
+        if not isinstance(self.rotations_deg, tuple) or not self.rotations_deg or not all(isinstance(r, int | float) and not isinstance(r, bool)
+                                             for r in self.rotations_deg):
+            raise RingTestError(f"rotations_deg must be a non-empty list of angles, got {self.rotations_deg!r}")
+        object.__setattr__(self, "rotations_deg", tuple(float(r) for r in self.rotations_deg))
+
+
+def load_ringtest_toml(name: str) -> tuple[Overlay, dict[str, Any]]:
+    """A packaged ring-test TOML (``ringtest`` or ``ringtest_quick``): its model/experiment overlay and
+    its ``[ringtest]`` table, both checked (a bad key names the file)."""
+    data = _read_packaged(f"{name}.toml")
+    table = data.pop("ringtest", {})
+    known = {f.name for f in dataclasses.fields(RingTestSettings)}
+    if not isinstance(table, dict) or set(table) - known:
+        raise ConfigError(f"{name}.toml: [ringtest] keys must be among {sorted(known)}, got {table!r}")
+    model, exp = split_sections(data, f"{name}.toml")
+    overlay = Overlay(name, model, exp, None)
+    try:
+        overlay.apply(ModelConfig(), ExperimentConfig())
+    except ConfigError as e:
+        raise ConfigError(f"{name}.toml: {e}") from e
+    return overlay, table
+
+
+def ringtest_configs(config_path: str | Path | None, quick: bool, n_agents: int | None = None,
+                     rotations_deg: Sequence[float] | None = None, margin: float | None = None,
+                     ) -> tuple[ModelConfig, ExperimentConfig, RingTestSettings]:
+    """The run's model (vector-sum fusion; the ring's is :func:`fusion_configs`), experiment and settings.
+
+    Layering: ``--config`` (or the defaults) -> ``ringtest.toml`` -> with ``quick``: ``quick.toml``
+    then ``ringtest_quick.toml``; the flags (``n_agents``, ``rotations_deg``, ``margin``) last.
+    """
+    model, experiment = load_config_file(config_path)
+    overlay, table = load_ringtest_toml("ringtest")
+    model, experiment = overlay.apply(model, experiment)
+    if quick:
+        model, experiment = load_overlay("quick").apply(model, experiment)
+        overlay, quick_table = load_ringtest_toml("ringtest_quick")
+        model, experiment = overlay.apply(model, experiment)
+        table = {**table, **quick_table}
+    flags = {"agents": n_agents, "rotations_deg": list(rotations_deg) if rotations_deg else None, "margin": margin}
+    table = {**table, **{k: v for k, v in flags.items() if v is not None}}
+    missing = sorted({f.name for f in dataclasses.fields(RingTestSettings)} - set(table))
+    if missing:
+        raise ConfigError(f"ringtest.toml: [ringtest] lacks {', '.join(missing)}")
+    rotations = table["rotations_deg"]
+    settings = RingTestSettings(table["agents"], tuple(rotations) if isinstance(rotations, list) else rotations,
+                                table["margin"])
+    return model.replace(learning_vector={"fusion": "vector_sum"}), experiment, settings
 
 
 def fusion_configs(base: ModelConfig) -> dict[str, ModelConfig]:
     """``{'vector': ..., 'ring': ...}``: ``base`` with the vector-sum and the ring-attractor fusion."""
     return {name: base.replace(learning_vector={"fusion": fusion}) for name, fusion in FUSIONS.items()}
-
-
-def _bar(progress: bool, desc: str, unit: str, total: int | None = None):
-    if not progress:
-        return None
-    from tqdm.auto import tqdm
-
-    return tqdm(total=total, unit=unit, desc=desc, leave=False)
 
 
 # ============================================================================================
@@ -172,20 +230,8 @@ class _Setup:
     rotations_deg: tuple[float, ...]
     margin: float
     progress: bool
-    eye_factory: Callable[[Any, float], Any]
     experiment: ExperimentConfig  # world, rotations, homing: no longer part of ModelConfig
-
-
-def _load_world(spec: str | None, experiment: ExperimentConfig):
-    from neuroant.world import load_world, resolve_world_name
-
-    return load_world(resolve_world_name(spec, experiment.world), experiment.world_seed)
-
-
-def _default_eye_factory(world, spacing_m: float, config: ModelConfig):
-    from neuroant.vision import WorldView
-
-    return WorldView(world, eye_height_m=config.vision.eye_height_m, grid_spacing_m=spacing_m)
+    runner: Runner
 
 
 def _rotation_conditions(setup: _Setup) -> list[tuple[float, int]]:
@@ -194,30 +240,26 @@ def _rotation_conditions(setup: _Setup) -> list[tuple[float, int]]:
     return [(float(r), a) for r in setup.rotations_deg for a in after]
 
 
-def _stages(setup: _Setup, store: StageStore) -> list[tuple[str, Callable[[], Any]]]:
-    world_cache: dict[str, Any] = {}
+def _stages(setup: _Setup) -> list[tuple[str, Callable[[], Any]]]:
+    runner = setup.runner
 
-    def eye(spacing: float):
-        key = f"{spacing}"
-        if key not in world_cache:
-            if "world" not in world_cache:
-                world_cache["world"] = _load_world(setup.world_spec, setup.experiment)
-            world_cache[key] = setup.eye_factory(world_cache["world"], spacing, setup.base)
-        return world_cache[key]
+    def eye(spacing: float):  # the runner's factory: one world, one eye per grid spacing
+        return runner.eye(runner.world_for(setup.experiment), setup.base, spacing_m=spacing)
 
     cfgs = fusion_configs(setup.base)
-    walk_eye = lambda: eye(setup.base.vision.grid_spacing_m)  # noqa: E731
+    walk_eye = lambda: eye(setup.base.vision.grid_spacing_m)
+    walks = lambda f: LearningWalkResult.from_payload(runner.load(f"walks-{f}"))
     stages: list[tuple[str, Callable[[], Any]]] = []
     for f, cfg in cfgs.items():
         stages.append((f"walks-{f}", lambda cfg=cfg: run_learning_walks(
             cfg, walk_eye(), setup.n_agents, setup.seed, progress=setup.progress)[0].to_payload()))
     for f, cfg in cfgs.items():
         stages.append((f"replay-{f}", lambda f=f, cfg=cfg: [r.to_dict() for r in replay_walks(
-            LearningWalkResult.from_payload(store.load(f"walks-{f}")), walk_eye(), cfg, cfgs, progress=setup.progress)]))
+            walks(f), walk_eye(), cfg, cfgs, progress=setup.progress)]))
     if "homing" in setup.experiment.stages:
         for f, cfg in cfgs.items():
             def homing(f=f, cfg=cfg):
-                res = LearningWalkResult.from_payload(store.load(f"walks-{f}"))
+                res = walks(f)
                 mbs = [MushroomBody.from_snapshot(s) for s in res.mb_snapshots]
                 return homing_test_fused(mbs, eye(cfg.homing.grid_spacing_m), cfg, res.keys,
                                          fusion=FUSIONS[f], progress=setup.progress).to_dict()
@@ -228,8 +270,7 @@ def _stages(setup: _Setup, store: StageStore) -> list[tuple[str, Callable[[], An
             def rotated(f=f, cfg=cfg, angle=angle, after=after):
                 base_eye = walk_eye()
                 rot = base_eye.rotated(math.radians(angle))
-                before = LearningWalkResult.from_payload(store.load(f"walks-{f}"))
-                return continue_walks(cfg, lambda k: rot if k >= after else base_eye, before, after,
+                return continue_walks(cfg, lambda k: rot if k >= after else base_eye, walks(f), after,
                                       setup.progress).to_payload()
 
             stages.append((f"rotation-{angle:g}-after{after}-{f}", rotated))
@@ -240,15 +281,16 @@ def _stages(setup: _Setup, store: StageStore) -> list[tuple[str, Callable[[], An
     return stages
 
 
-def _analyse(setup: _Setup, store: StageStore) -> dict:
+def _analyse(setup: _Setup) -> dict:
+    runner = setup.runner
     cfgs = fusion_configs(setup.base)
-    results = {f: LearningWalkResult.from_payload(store.load(f"walks-{f}")) for f in FUSIONS}
+    results = {f: LearningWalkResult.from_payload(runner.load(f"walks-{f}")) for f in FUSIONS}
     rows = {f: ms.walk_table(results[f].records) for f in FUSIONS}
-    replays = {f: [StepReplay(**d) for d in store.load(f"replay-{f}")] for f in FUSIONS}
+    replays = {f: [StepReplay(**d) for d in runner.load(f"replay-{f}")] for f in FUSIONS}
     checks = {f: [replay_check(rep, rec, f) for rep, rec in zip(replays[f], results[f].records)] for f in FUSIONS}
     homing = None
-    if all(store.has(f"homing-{f}") for f in FUSIONS):
-        homing = {f: HomingResult(**store.load(f"homing-{f}")) for f in FUSIONS}
+    if all(runner.has(f"homing-{f}") for f in FUSIONS):
+        homing = {f: HomingResult(**runner.load(f"homing-{f}")) for f in FUSIONS}
     # same agents: identical random keys and VPN->KC wiring in both populations
     sv, sr = results["vector"].mb_snapshots[0]["state"], results["ring"].mb_snapshots[0]["state"]
     same_agents = bool(torch.equal(results["vector"].keys, results["ring"].keys)
@@ -279,7 +321,7 @@ def _analyse(setup: _Setup, store: StageStore) -> dict:
 
     preds = []
     for angle, after in _rotation_conditions(setup):
-        treated = {f: LearningWalkResult.from_payload(store.load(f"rotation-{angle:g}-after{after}-{f}")).records[after] for f in FUSIONS}
+        treated = {f: LearningWalkResult.from_payload(runner.load(f"rotation-{angle:g}-after{after}-{f}")).records[after] for f in FUSIONS}
         control = {f: results[f].records[after] for f in FUSIONS}
         label = "naive" if after <= 1 else "experienced"
         cond = f"panorama rotated {angle:g} deg after LW{after} ({label})"
@@ -288,7 +330,7 @@ def _analyse(setup: _Setup, store: StageStore) -> dict:
             preds.append({"condition": cond, "measure": measure, "walk": after + 1,
                           **prediction_row({f: fn(control[f]) for f in FUSIONS}, {f: fn(treated[f]) for f in FUSIONS})})
     wind = load_preset("asymmetric-odour", setup.base).lateral_horn.wind_direction_rad
-    plume = {f: LearningWalkResult.from_payload(store.load(f"plume-{f}")) for f in FUSIONS}
+    plume = {f: LearningWalkResult.from_payload(runner.load(f"plume-{f}")) for f in FUSIONS}
     for k in range(setup.base.walks.n_walks):
         for measure, fn in (("downwind_lean_m", lambda r: downwind_lean_m(r, wind)),
                             ("max_distance_m", ms.max_distance_batch_m)):
@@ -320,6 +362,40 @@ def _figures(setup: _Setup, analysis: dict) -> dict[str, str]:
 # ---------------------------------------------------------------------------------- entry point
 
 
+
+
+# ---------------------------------------------------------------------------------- entry point
+
+
+def prepare(
+    out_dir: str | Path = "out/ringtest", world: str | None = None, n_agents: int | None = None, seed: int = 0,
+    quick: bool = False, resume: bool = False, config_path: str | Path | None = None,
+    rotations_deg: Sequence[float] | None = None, margin: float | None = None, progress: bool = True,
+    eye_factory: Callable[[Any, float, ModelConfig], Any] | None = None, overwrite: bool = False,
+) -> _Setup:
+    """Check every input (``--out`` first), then build the runner: bad inputs compute and delete nothing."""
+    if n_agents is not None:  # the flags' own checks first: cheap, and they name the flag
+        RingTestSettings(n_agents, (0.0,), 0.5)
+    if margin is not None:
+        RingTestSettings(2, (0.0,), margin)
+    check_out_dir(out_dir, resume, overwrite, LAYOUT)
+    if world not in (None, "default", "empty") and not Path(world).is_file():
+        raise RingTestError(f"--world {world}: no such file")
+    base, experiment, rs = ringtest_configs(config_path, quick, n_agents, rotations_deg, margin)
+    from neuroant.world import resolve_world_name
+
+    world_name = resolve_world_name(world, experiment.world)
+    if world_name not in ("default", "empty") and not Path(world_name).is_file():
+        raise RingTestError(f"experiment.world = {world_name!r}: no such file")
+    settings = {"config": base.to_dict(), "experiment": experiment.to_dict(), "world": world_identity(world_name),
+                "world_option": world, "agents": rs.agents, "seed": seed, "quick": quick,
+                "rotations_deg": list(rs.rotations_deg), "version": __version__}  # fmt: skip
+    runner = Runner(out_dir, settings, resume=resume, progress=progress, world_spec=world, overwrite=overwrite,
+                    eye_factory=eye_factory, layout=LAYOUT)
+    return _Setup(Path(out_dir), rs.agents, seed, quick, world, base, rs.rotations_deg, rs.margin, progress,
+                  experiment, runner)
+
+
 def run_ringtest(
     out_dir: str | Path = "out/ringtest",
     world: str | None = None,
@@ -329,82 +405,51 @@ def run_ringtest(
     resume: bool = False,
     config_path: str | Path | None = None,
     rotations_deg: Sequence[float] | None = None,
-    margin: float = 0.1,
+    margin: float | None = None,
     progress: bool = True,
     eye_factory: Callable[[Any, float, ModelConfig], Any] | None = None,
     command: str | None = None,
+    overwrite: bool = False,
 ) -> dict:
     """Run the ring test and write ``figures/``, ``ringtest.json``, ``equivalence.csv``, ``report.md``.
 
     Args:
         world: a world file, ``'empty'``, or None for the procedural default world.
-        n_agents: default 10 (``quick``: 3).
-        quick: :data:`QUICK_OVERRIDES_RINGTEST` (2 short walks, a small homing test), 3 agents, one rotation.
-        rotations_deg: panorama rotations tested (default 90 and 135 deg), each after the
-            config's ``experiment.rotate_after_walks`` walks (1 = naive, 3 = experienced).
-        margin: the TOST margin as a fraction of the vector model's mean.
+        n_agents: default ``ringtest.toml``'s (10; ``quick``: ``ringtest_quick.toml``'s, 3).
+        quick: the overlays ``quick.toml`` and ``ringtest_quick.toml`` (2 short walks, a small homing
+            test, 3 agents, one rotation).
+        rotations_deg: panorama rotations tested (default ``ringtest.toml``'s, 90 and 135 deg), each
+            after the config's ``experiment.rotate_after_walks`` walks (1 = naive, 3 = experienced).
+        margin: the TOST margin as a fraction of the vector model's mean (default 0.1).
         eye_factory: ``(world, grid_spacing_m, config) -> eye`` (an object with ``amplitudes(xy)``
             and ``rotated(rad)``); default :class:`neuroant.vision.WorldView`. Tests pass a synthetic eye.
+        overwrite: delete a previous run's outputs in ``out_dir`` first (without it and without
+            ``resume`` a non-empty ``out_dir`` is refused).
 
     Returns the metrics (also in ``ringtest.json``).
     """
-    n_agents = (QUICK_AGENTS if quick else 10) if n_agents is None else n_agents
-    if not isinstance(n_agents, int) or n_agents < 2:
-        raise RingTestError(f"--agents must be an int >= 2 (paired tests need two agents), got {n_agents!r}")
-    if not 0 < margin < 1:
-        raise RingTestError(f"--margin must lie in (0, 1), got {margin}")
-    if world not in (None, "default", "empty") and not Path(world).is_file():
-        raise RingTestError(f"--world {world}: no such file")
-    rotations = tuple(float(r) for r in (rotations_deg if rotations_deg else
-                                         (QUICK_ROTATIONS_DEG if quick else DEFAULT_ROTATIONS_DEG)))  # fmt: skip
-    base, experiment = load_config_file(config_path)
-    if quick:
-        base = base.replace(**QUICK_OVERRIDES_RINGTEST)
-    base = base.replace(learning_vector={"fusion": "vector_sum"})
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    fingerprint = hashlib.sha256(json.dumps(
-        {"config": base.to_dict(), "experiment": experiment.to_dict(), "world": world, "world_digest": None if world in (None, "default", "empty") else file_digest(world), "agents": n_agents,
-         "seed": seed, "rotations": rotations,
-         "eye": None if eye_factory is None else getattr(eye_factory, "__qualname__", "custom"),
-         "version": __version__}, sort_keys=True).encode()).hexdigest()[:16]  # fmt: skip
-    store = StageStore(out_dir, fingerprint, resume)
-    setup = _Setup(out_dir, n_agents, seed, quick, world, base, rotations, margin, progress,
-                   eye_factory or _default_eye_factory, experiment)
-    stages = _stages(setup, store)
+    setup = prepare(out_dir, world, n_agents, seed, quick, resume, config_path, rotations_deg, margin, progress,
+                    eye_factory, overwrite)
+    runner = setup.runner
+    stages = _stages(setup)
     t0 = time.perf_counter()
-    bar = _bar(progress, "ringtest", "stage", len(stages) + 2)
-    # each stage's compute time, kept next to the stages so a resumed run still reports them
-    times_path = store.dir / "wall_s.json"
-    times = json.loads(times_path.read_text()) if resume and times_path.exists() else {}
-    times = {k: v for k, v in times.items() if store.has(k)}
-    stage_wall: dict[str, float] = {}
-    for name, fn in stages:
-        if bar is not None:
-            bar.set_postfix_str(name)
-        if not store.has(name):
-            t1 = time.perf_counter()
-            store.run(name, fn)
-            stage_wall[name] = times[name] = time.perf_counter() - t1
-            atomic_write_json(times_path, times)
-        if bar is not None:
-            bar.update(1)
-    analysis = _analyse(setup, store)
-    metrics = analysis["metrics"]
-    write_csv(out_dir / "equivalence.csv", metrics["equivalence"]["rows"])
-    figs = _figures(setup, analysis)
-    if bar is not None:
+    bar = runner.bar(len(stages) + 2, "ringtest")
+    with runner, bar:  # Ctrl-C: RunInterrupted (what finished); a failed start: no folder left
+        runner.run_stages(stages, bar)
+        analysis = _analyse(setup)
+        metrics = analysis["metrics"]
+        runner.write_csv("equivalence.csv", metrics["equivalence"]["rows"])
+        figs = _figures(setup, analysis)
+        runner.record(*(setup.out_dir / f for f in figs.values()))
         bar.update(1)
-    metrics["figures"] = figs
-    metrics["wall_time_s"] = time.perf_counter() - t0
-    metrics["stage_wall_s"] = stage_wall
-    metrics["stage_wall_all_runs_s"] = times
-    metrics["command"] = command or _command(world, n_agents, out_dir, seed, quick)
-    atomic_write_json(out_dir / "ringtest.json", metrics)
-    write_report(setup.out_dir, metrics, figs, metrics["command"])
-    if bar is not None:
+        metrics["figures"] = figs
+        metrics["wall_time_s"] = time.perf_counter() - t0
+        metrics["stage_wall_s"] = dict(runner.stage_wall_s)
+        metrics["stage_wall_all_runs_s"] = runner.stage_wall_all_runs_s
+        metrics["command"] = command or _command(world, setup.n_agents, setup.out_dir, seed, quick)
+        runner.write_json("ringtest.json", metrics)
+        runner.record(write_report(setup.out_dir, metrics, figs, metrics["command"]))
         bar.update(1)
-        bar.close()
     return metrics
 
 
@@ -423,7 +468,7 @@ def _cmd_ringtest(args: argparse.Namespace) -> int:
     m = run_ringtest(
         out_dir=args.out, world=args.world, n_agents=args.agents, seed=args.seed, quick=args.quick,
         resume=args.resume, config_path=args.config, rotations_deg=args.rotation_deg, margin=args.margin,
-        progress=not args.no_progress,
+        progress=not args.no_progress, overwrite=args.overwrite,
     )  # fmt: skip
     eq = m["equivalence"]["verdicts"]
     print(f"wrote {Path(args.out) / 'report.md'}; winner-take-all threshold: {fmt(m['static']['wta_threshold_deg'])} deg")
@@ -438,15 +483,17 @@ def add_parser(subparsers, name: str = "ringtest", help: str = "compare vector-s
         "The paper's ring-attractor hypothesis as an experiment: the same agents walk and home with vector-sum and "
         "with ring-attractor fusion; writes figures, ringtest.json, equivalence.csv and report.md to --out."))
     p.add_argument("--world", default=None, help="world file; default: the built-in world (World.mat: the paper's)")
-    p.add_argument("--agents", type=int, default=None, help="agents (default 10; --quick: 3)")
+    p.add_argument("--agents", type=int, default=None, help="agents (default: configs/ringtest.toml's, 10; --quick: 3)")
     p.add_argument("--out", default="out/ringtest", help="output directory")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quick", action="store_true", help="a small configuration: first looks and tests")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run from its last finished stage")
+    p.add_argument("--overwrite", action="store_true", help="delete the outputs of a previous run in --out and start afresh")
     p.add_argument("--config", default=None, help="a TOML config to start from (e.g. a fitted config)")
     p.add_argument("--rotation-deg", type=float, action="append", default=None,
                    help="panorama rotation to test (repeatable; default 90 and 135)")
-    p.add_argument("--margin", type=float, default=0.1, help="TOST margin as a fraction of the vector model's mean")
+    p.add_argument("--margin", type=float, default=None,
+                   help="TOST margin as a fraction of the vector model's mean (default: configs/ringtest.toml's, 0.1)")
     p.add_argument("--threads", type=int, default=1, help="torch threads")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_ringtest)
