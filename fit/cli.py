@@ -26,6 +26,7 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=int, default=None, help="optimisation iterations")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")
+    p.add_argument("--overwrite", action="store_true", help="delete the outputs of a previous fit in --out and start afresh")
     p.add_argument("--lr", type=float, default=None, help="Adam learning rate (on the reparameterised values)")
     p.add_argument("--seed", type=int, default=None, help="population seed of the fit (agents, wiring, noise)")
     p.add_argument("--walks", type=int, default=None, help="fit walks 1..K")
@@ -72,7 +73,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
         raise ValueError(f"--threads must be >= 1, got {args.threads}")
     torch.set_num_threads(args.threads)
     settings = settings_from_args(args)
-    result = run_fit(settings, args.out, resume=args.resume, progress=not args.no_progress)
+    result = run_fit(settings, args.out, resume=args.resume, progress=not args.no_progress, overwrite=args.overwrite)
     if result.files:  # rank 0
         print(f"loss {result.loss_start:.4g} -> {result.loss_best:.4g} (best of {len(result.history)} evaluations)")
         for n, a, b in zip(result.names, result.x_start, result.x_best):
@@ -102,11 +103,18 @@ def main(argv: list[str] | None = None) -> int:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
     _add_arguments(p)
     args = p.parse_args(argv)
+    from neuroant.errors import NeuroantError
+    from neuroant.experiments.outputs import interrupt_line
+
     try:
         return _cmd_fit(args)
-    except (ValueError, FileNotFoundError) as e:
+    except (NeuroantError, ValueError, FileNotFoundError) as e:
         print(f"neuroant fit: error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt as e:  # one line and the shell's 130, as ``neuroant fit``
+        print(f"neuroant fit: {interrupt_line(e, 'python -m fit.cli', sys.argv[1:] if argv is None else argv)}",
+              file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -9,7 +9,9 @@ Outputs in ``out_dir`` (rank 0): ``fitted_config.toml`` (loadable by ``neuroant 
 --config``), ``history.csv`` and ``loss_curve.png``, ``summary.json``, ``checkpoint.pt`` (every
 ``checkpoint_every`` iterations; ``--resume`` continues from it), with an evaluation
 ``before_after.csv``/``.md`` (exact measures on fresh seeds), and with a baseline
-``baseline.csv`` and ``gradient_vs_baseline.png``.
+``baseline.csv`` and ``gradient_vs_baseline.png``. A non-empty ``out_dir`` is refused unless
+``resume`` or ``overwrite`` (which deletes only the files above: :data:`LAYOUT`); a Ctrl-C raises
+:class:`~neuroant.experiments.outputs.RunInterrupted` saying which iteration is checkpointed.
 """
 
 from __future__ import annotations
@@ -28,12 +30,21 @@ from fit.distributed import Group, init_from_env, shutdown
 from fit.objective import Objective
 from fit.params import FitParameters, expand_names
 from fit.settings import FitSettings, FitSettingsError
+from neuroant import __version__
 from neuroant.analysis.report import atomic_write_json, atomic_write_text, write_csv
 from neuroant.analysis.targets import load_targets
+from neuroant.experiments.outputs import RunInterrupted, check_out_dir, clear_outputs
+from neuroant.experiments.runner import ResumeError, sha256_file, world_identity
 
-# settings that must agree for --resume to continue a checkpoint
+# settings that must agree for --resume to continue a checkpoint (the evaluation's too: a resumed
+# run's before/after table must be the one an uninterrupted run would write)
 _RESUME_KEYS = ("params", "agents", "seed", "walks", "targets", "sd_factor", "rollout", "surrogates", "model",
-                "fit_model", "config_path", "lr", "lr_final", "betas", "steps")  # fmt: skip
+                "fit_model", "config_path", "lr", "lr_final", "betas", "steps", "world", "world_seed",
+                "eval_agents", "eval_seed")  # fmt: skip
+#: What a fit writes in ``out_dir`` (what ``--overwrite`` may delete; see neuroant.experiments.outputs).
+LAYOUT = ("checkpoint.pt", "checkpoint.pt.tmp*", "baseline_*.pt", "fitted_config.toml", "history.csv",
+          "loss_curve.png", "summary.json", "baseline.csv", "gradient_vs_baseline.png", "before_after.csv",
+          "before_after.md")  # fmt: skip
 
 
 @dataclass
@@ -88,7 +99,14 @@ def _load_plain(path: Path) -> dict:
     return state
 
 
-def _resume_state(path: Path, settings: FitSettings) -> dict | None:
+def fit_inputs(settings: FitSettings, targets_path: str | Path) -> dict:
+    """What the settings name by path, by content: the targets, ``--config`` and world files, and the version."""
+    return {"targets_sha256": sha256_file(targets_path),
+            "config_file_sha256": sha256_file(settings.config_path) if settings.config_path else None,
+            "world_sha256": world_identity(settings.world or "default")["sha256"], "version": __version__}
+
+
+def _resume_state(path: Path, settings: FitSettings, inputs: dict) -> dict | None:
     if not path.is_file():
         return None
     state = _load_plain(path)
@@ -96,13 +114,18 @@ def _resume_state(path: Path, settings: FitSettings) -> dict | None:
     now = settings.to_dict()
     for k in _RESUME_KEYS:
         if saved.get(k) != now.get(k):
-            raise ValueError(f"--resume: {path} was written with {k} = {saved.get(k)!r}, now {now.get(k)!r}")
+            raise ResumeError(f"--resume: {path} was written with {k} = {saved.get(k)!r}, now {now.get(k)!r}")
+    saved_inputs = state.get("inputs", {})
+    for k, v in inputs.items():  # a checkpoint of an older neuroant has none: refused, naming the first
+        if saved_inputs.get(k, "<unset>") != v:
+            raise ResumeError(f"--resume: {path} was written with {k} = {saved_inputs.get(k, '<unset>')!r}, now {v!r}"
+                              + (" (the file changed)" if k.endswith("sha256") else ""))
     return state
 
 
 def run_fit(
     settings: FitSettings, out_dir: str | Path, eye=None, resume: bool = False, progress: bool = True,
-    group: Group | None = None,
+    group: Group | None = None, overwrite: bool = False,
 ) -> FitResult:  # fmt: skip
     """Fit ``settings.params`` to the targets; write the outputs to ``out_dir`` (module docstring).
 
@@ -113,15 +136,23 @@ def run_fit(
     group = init_from_env() if group is None else group
     ok = False
     try:
-        result = _run(settings, Path(out_dir), eye, resume, progress, group)
+        result = _run(settings, Path(out_dir), eye, resume, progress, group, overwrite)
         ok = True
         return result
+    except KeyboardInterrupt as e:  # outside the iterations (start-up, baseline, evaluation)
+        if isinstance(e, RunInterrupted):
+            raise
+        saved = (Path(out_dir) / "checkpoint.pt").is_file()
+        raise RunInterrupted("the iterations are checkpointed, the baseline or evaluation is not" if saved
+                             else "no iteration checkpointed yet", out_dir) from None
     finally:
         if own_group:
             shutdown(group, barrier=ok)  # a failed rank does not wait for the others
 
 
-def _run(settings: FitSettings, out: Path, eye, resume: bool, progress: bool, group: Group) -> FitResult:
+def _run(settings: FitSettings, out: Path, eye, resume: bool, progress: bool, group: Group,
+         overwrite: bool = False) -> FitResult:  # fmt: skip
+    existed = check_out_dir(out, resume, overwrite, LAYOUT) if group.is_main else False  # before any computing
     base = settings.base_config()
     fit_cfg = settings.fitting_config(base)
     targets = load_targets(settings.targets or None)
@@ -131,16 +162,19 @@ def _run(settings: FitSettings, out: Path, eye, resume: bool, progress: bool, gr
         eye = make_eye(settings, base)
     objective = Objective(fit_cfg, eye, targets, params, settings.agents, settings.seed, group, settings.rollout,
                           settings.surrogates, settings.sd_factor)  # fmt: skip
-    if group.is_main:
+    if group.is_main:  # every input checked: only now delete (--overwrite) and create
+        if overwrite and existed:
+            clear_outputs(out, LAYOUT)
         out.mkdir(parents=True, exist_ok=True)
     group.barrier()
+    inputs = fit_inputs(settings, targets.path)
     ckpt = out / "checkpoint.pt"
 
     opt = torch.optim.Adam(params.parameters(), lr=settings.lr, betas=tuple(settings.betas))
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: _cosine_lr(s, settings.steps, settings.lr_final))
     history: list[dict] = []
     start = 0
-    state = _resume_state(ckpt, settings) if resume else None
+    state = _resume_state(ckpt, settings, inputs) if resume else None
     if state is not None:
         with torch.no_grad():
             params.u.copy_(state["u"])
@@ -163,23 +197,30 @@ def _run(settings: FitSettings, out: Path, eye, resume: bool, progress: bool, gr
         history.append(row)
         return row
 
-    for it in range(start, settings.steps):
-        opt.zero_grad()
-        x = params.values()
-        ev = objective(x.detach(), grad=True)
-        record(it, x.detach(), ev)
-        torch.autograd.backward(x, ev.grad)  # chain rule through the constraints onto u
-        opt.step()
-        sched.step()
+    saved = start
+    try:
+        for it in range(start, settings.steps):
+            opt.zero_grad()
+            x = params.values()
+            ev = objective(x.detach(), grad=True)
+            record(it, x.detach(), ev)
+            torch.autograd.backward(x, ev.grad)  # chain rule through the constraints onto u
+            opt.step()
+            sched.step()
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(loss=f"{ev.loss:.4g}")
+            if group.is_main and ((it + 1) % settings.checkpoint_every == 0 or it + 1 == settings.steps):
+                _save_checkpoint(ckpt, {"u": params.u.detach().clone(), "optimizer": opt.state_dict(),
+                                        "scheduler": sched.state_dict(), "history": history, "iteration": it + 1,
+                                        "settings": settings.to_dict(), "inputs": inputs})  # fmt: skip
+                saved = it + 1
+    except KeyboardInterrupt:
+        raise RunInterrupted(f"{saved} of {settings.steps} iterations checkpointed" if saved else
+                             f"no iteration checkpointed yet (every {settings.checkpoint_every})", out) from None
+    finally:
         if bar is not None:
-            bar.update(1)
-            bar.set_postfix(loss=f"{ev.loss:.4g}")
-        if group.is_main and ((it + 1) % settings.checkpoint_every == 0 or it + 1 == settings.steps):
-            _save_checkpoint(ckpt, {"u": params.u.detach().clone(), "optimizer": opt.state_dict(),
-                                    "scheduler": sched.state_dict(), "history": history, "iteration": it + 1,
-                                    "settings": settings.to_dict()})  # fmt: skip
-    if bar is not None:
-        bar.close()
+            bar.close()
     # the final point's loss (the last step's update has not been evaluated yet)
     if not history or history[-1]["iteration"] < settings.steps:
         with torch.no_grad():

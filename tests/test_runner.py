@@ -188,3 +188,117 @@ def test_stages_need_walks():
     exp = ExperimentConfig(stages=["homing"])
     with pytest.raises(rp.ReproduceError, match="need 'walks'"):
         rp._check_stages({"x": rp.Preset("x", ModelConfig(), exp)})
+
+
+# ---------------------------------------------------------------------------------- output folders
+
+
+def test_out_dir_that_is_a_file_or_under_one_is_refused_naming_it(tmp_path):
+    from neuroant.experiments.outputs import OutputDirError, check_out_dir
+
+    f = tmp_path / "a_file"
+    f.write_text("x")
+    with pytest.raises(OutputDirError, match=rf"{f}: is a file"):
+        check_out_dir(f, False, False, ())
+    with pytest.raises(OutputDirError, match=rf"{f / 'sub' / 'out'}: lies under {f}, which is a file"):
+        check_out_dir(f / "sub" / "out", False, False, ())
+    with pytest.raises(OutputDirError, match="exclude each other"):
+        check_out_dir(tmp_path / "new", True, True, ())
+    assert check_out_dir(tmp_path / "new" / "deeper", False, False, ()) is False
+    assert not (tmp_path / "new").exists(), "the check created a folder"
+    assert issubclass(OutputDirError, NeuroantError)
+
+
+def test_non_empty_out_is_refused_and_overwrite_deletes_only_the_layout(tmp_path):
+    from neuroant.experiments.outputs import OutputDirError, check_out_dir, clear_outputs
+
+    out = tmp_path / "run"
+    runner = Runner(out, {"seed": 0}, progress=False, layout=("figures/*.png", "report.md"))
+    runner.run_stages([("one", lambda: {"x": torch.zeros(1)})])
+    runner.write_json("other_experiment.json", {"a": 1})  # recorded in state.json: a previous run wrote it
+    (out / "figures").mkdir()
+    (out / "figures" / "old.png").write_bytes(b"png")
+    (out / "figures" / ".old.png.abc.tmp").write_bytes(b"half")  # an interrupted atomic write
+    (out / "report.md").write_text("old report")
+    (out / "notes.txt").write_text("the user's")  # not the run's: kept
+    (tmp_path / "outside.json").write_text("{}")
+    state = json.loads((out / "state.json").read_text())
+    state["outputs"].append("../outside.json")  # a record pointing out of the folder is not followed
+    (out / "state.json").write_text(json.dumps(state))
+    with pytest.raises(OutputDirError, match=rf"--out {out} holds a run; add --resume .* --overwrite"):
+        Runner(out, {"seed": 0}, progress=False)
+    again = Runner(out, {"seed": 0}, progress=False, overwrite=True, layout=("figures/*.png", "report.md"))
+    assert sorted(p.relative_to(out).as_posix() for p in out.rglob("*")) == ["notes.txt", "stages", "state.json"]
+    assert not again.has("one") and (tmp_path / "outside.json").exists()
+    # a folder of someone else's files is no run: --overwrite refuses to touch it
+    user = tmp_path / "user"
+    user.mkdir()
+    (user / "thesis.tex").write_text("x")
+    with pytest.raises(OutputDirError, match="holds no neuroant run"):
+        check_out_dir(user, False, True, ("report.md",))
+    assert clear_outputs(user, ("report.md",)) == [] and (user / "thesis.tex").exists()
+
+
+def test_eye_factory_and_wall_times_kept_across_resumes(tmp_path):
+    made = []
+
+    def factory(world, spacing, config):
+        made.append(spacing)
+        return ("eye", spacing)
+
+    runner = Runner(tmp_path / "r", {"seed": 0}, progress=False, eye_factory=factory)
+    w = runner.world("empty")
+    assert runner.eye(w, ModelConfig()) == ("eye", 0.0) and runner.eye(w, ModelConfig()) == ("eye", 0.0)
+    assert made == [0.0]
+    with pytest.raises(KeyboardInterrupt), runner:
+        runner.run_stages([("a", lambda: {"v": 1}), ("b", lambda: (_ for _ in ()).throw(KeyboardInterrupt))])
+    again = Runner(tmp_path / "r", {"seed": 0}, resume=True, progress=False, eye_factory=factory)
+    again.run_stages([("a", lambda: {"v": 1}), ("b", lambda: {"v": 2})])
+    assert set(again.stage_wall_s) == {"b"} and set(again.stage_wall_all_runs_s) == {"a", "b"}
+    # the eye factory is an input: a resume with another eye is refused, naming it
+    with pytest.raises(ResumeError, match="eye_factory: 'test_eye_factory_and_wall_times"):
+        Runner(tmp_path / "r", {"seed": 0}, resume=True, progress=False)
+
+
+def test_interrupt_says_what_finished_and_a_failed_start_leaves_no_folder(tmp_path):
+    from neuroant.experiments.outputs import RunInterrupted, interrupt_line
+
+    def cut():
+        raise KeyboardInterrupt
+
+    runner = Runner(tmp_path / "r", {"seed": 0}, progress=False)
+    with pytest.raises(RunInterrupted) as e, runner:
+        runner.run_stages([("a", lambda: {"v": 1}), ("b", cut), ("c", lambda: {})])
+    assert e.value.finished == "1 of 3 stages finished (a)"
+    line = interrupt_line(e.value, "neuroant", ["reproduce", "--quick", "--out", "my dir", "--overwrite"])
+    assert line == (f"interrupted: 1 of 3 stages finished (a) (saved in {tmp_path / 'r'}); "
+                    "continue with: neuroant reproduce --quick --out 'my dir' --resume")
+    # nothing finished in a folder the run created: the folder goes (a bad world fails in the first stage)
+    failed = Runner(tmp_path / "f" / "out", {"seed": 0}, progress=False)
+    with pytest.raises(ValueError), failed:
+        failed.run_stages([("a", lambda: failed.world("no/such/world.npz"))])
+    assert not (tmp_path / "f" / "out").exists()
+
+
+def test_a_stage_file_copied_from_another_run_is_refused(tmp_path, monkeypatch):
+    """Runs of other seeds or agent counts: their stage files differ from this run's record (SHA-256), and
+    their whole record (state.json) has another fingerprint."""
+    import shutil
+
+    monkeypatch.setitem(rp.STAGE_FUNCS, "walks", lambda setup, p: {"agents": setup.n_agents, "seed": setup.seed})
+    args = dict(world=None, presets=["empty-world"], quick=True, config_path=None, progress=False)
+    runs = {}
+    for name, agents, seed in (("a", 2, 0), ("b", 3, 0), ("c", 2, 1)):
+        setup = rp.prepare(tmp_path / name, n_agents=agents, seed=seed, resume=False, **args)
+        setup.runner.run_stages(rp.stage_list(setup))
+        runs[name] = setup
+    for other in ("b", "c"):
+        shutil.copy(tmp_path / other / "stages" / "walks-empty-world.pt", tmp_path / "a" / "stages")
+        again = rp.prepare(tmp_path / "a", n_agents=2, seed=0, resume=True, **args)
+        assert again.runner.has("walks-empty-world")  # recorded as finished, but the bytes are not the recorded ones
+        with pytest.raises(StageError, match=r"walks-empty-world\.pt: SHA-256 .* differs from the one recorded"):
+            again.runner.load("walks-empty-world")  # what the analysis (and any later stage) does with it
+        shutil.copy(tmp_path / other / "state.json", tmp_path / "a")  # the other run's record too
+        with pytest.raises(ResumeError, match="agents: 3 then, 2 now" if other == "b" else "seed: 1 then, 0 now"):
+            rp.prepare(tmp_path / "a", n_agents=2, seed=0, resume=True, **args)
+        runs["a"].runner.store._write_state()  # a's own record again, for the next copy
