@@ -330,3 +330,66 @@ def test_a_crafted_checkpoint_never_runs(tmp_path, name):
 if __name__ == "__main__":  # the torchrun worker
     torch.set_num_threads(1)
     run_fit(_dist_settings(), sys.argv[1], eye=SyntheticEye(), progress=False)
+
+
+def test_fit_out_folder_resume_inputs_and_interrupt(tmp_path):
+    """A used --out is refused without --resume/--overwrite; --resume refuses another world, world seed,
+    evaluation or changed input file, naming it; a Ctrl-C says which iteration is checkpointed."""
+    from neuroant.analysis.targets import load_targets as targets_of
+    from neuroant.experiments.outputs import OutputDirError, RunInterrupted
+    from neuroant.experiments.runner import ResumeError
+
+    targets = tmp_path / "targets.csv"
+    targets.write_bytes(Path(targets_of().path).read_bytes())
+    settings = FitSettings(params=["D_1"], agents=2, steps=2, walks=1, eval_agents=0, checkpoint_every=1,
+                           targets=str(targets), model=_model(walks={"n_walks": 1, "first_planned_steps": 12}))
+    out = tmp_path / "out"
+    kw = dict(eye=SyntheticEye(), progress=False, group=Group())
+    run_fit(settings, out, **kw)
+    with pytest.raises(OutputDirError, match=rf"--out {out} holds a run; add --resume"):
+        run_fit(settings, out, **kw)
+    for change, name in (({"world": "empty"}, "world"), ({"world_seed": 3}, "world_seed"),
+                         ({"eval_agents": 2}, "eval_agents"), ({"eval_seed": 7}, "eval_seed")):
+        with pytest.raises(ResumeError, match=rf"written with {name} = "):
+            run_fit(settings.updated(**change), out, resume=True, **kw)
+    run_fit(settings, out, resume=True, **kw)  # the same inputs: continues (nothing left to do)
+    targets.write_bytes(targets.read_bytes() + b"\n")  # same path, other bytes
+    with pytest.raises(ResumeError, match="targets_sha256 = .* \\(the file changed\\)"):
+        run_fit(settings, out, resume=True, **kw)
+    # --overwrite: only the fit's files go
+    (out / "notes.txt").write_text("mine")
+    calls = {"n": 0}
+    original = Objective.__call__
+
+    def interrupted(self, x, grad=True):
+        calls["n"] += 1
+        if calls["n"] > 1:
+            raise KeyboardInterrupt
+        return original(self, x, grad)
+
+    Objective.__call__ = interrupted
+    try:
+        with pytest.raises(RunInterrupted) as e:
+            run_fit(settings, out, overwrite=True, **kw)
+    finally:
+        Objective.__call__ = original
+    assert e.value.finished == "1 of 2 iterations checkpointed"
+    assert sorted(p.name for p in out.iterdir()) == ["checkpoint.pt", "notes.txt"]
+
+
+def test_fit_command_ctrl_c_prints_the_resume_command(tmp_path, monkeypatch, capsys):
+    import fit.fitter
+    from fit.cli import main as fit_main
+    from neuroant.cli import main
+    from neuroant.experiments.outputs import RunInterrupted
+
+    def cut(settings, out, **kw):
+        raise RunInterrupted("3 of 30 iterations checkpointed", out)
+
+    monkeypatch.setattr(fit.fitter, "run_fit", cut)
+    out = tmp_path / "o"
+    assert main(["fit", "--out", str(out), "--steps", "30", "--overwrite"]) == 130
+    assert capsys.readouterr().err == (f"neuroant fit: interrupted: 3 of 30 iterations checkpointed (saved in {out}); "
+                                       f"continue with: neuroant fit --out {out} --steps 30 --resume\n")
+    assert fit_main(["--out", str(out)]) == 130
+    assert capsys.readouterr().err.endswith(f"continue with: python -m fit.cli --out {out} --resume\n")

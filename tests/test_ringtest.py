@@ -17,6 +17,8 @@ from neuroant.analysis.report import to_jsonable
 from neuroant.analysis.statistics import StatisticsError
 from neuroant.brain import MushroomBody
 from neuroant.config import ModelConfig
+from neuroant.experiments.outputs import OutputDirError
+from neuroant.experiments.runner import ResumeError
 from neuroant.sim import random as rng
 from neuroant.sim.homing import homing_test
 from neuroant.sim.policies import WALK_STREAMS
@@ -229,6 +231,12 @@ def test_ringtest_end_to_end_writes_every_file_and_resumes(tmp_path):
     # a resumed run loads every stage and reports the same numbers
     again = rt.run_ringtest(**kw, resume=True)
     assert again["stage_wall_s"] == {}
+    assert again["stage_wall_all_runs_s"] == saved["stage_wall_all_runs_s"] and set(saved["stage_wall_s"]) == set(
+        saved["stage_wall_all_runs_s"])  # the runner keeps each stage's compute time across resumes
+    with pytest.raises(OutputDirError, match="holds a run; add --resume"):
+        rt.run_ringtest(**kw)
+    with pytest.raises(ResumeError, match=r"rotations_deg\[0\]|rotations_deg: \[90\.0\] then, \[45\.0\] now"):
+        rt.run_ringtest(**{**kw, "rotations_deg": [45.0]}, resume=True)
     assert json.dumps(to_jsonable(again["equivalence"]), sort_keys=True) == json.dumps(saved["equivalence"], sort_keys=True)
 
 
@@ -240,3 +248,19 @@ def test_cli_parser_registers_ringtest():
     assert args.agents == 4 and args.quick and args.rotation_deg == [45.0, 90.0] and args.func is rt._cmd_ringtest
     with pytest.raises(rt.RingTestError, match="--agents"):
         rt.run_ringtest(n_agents=1)
+
+
+def test_settings_are_the_toml_files():
+    base, exp, s = rt.ringtest_configs(None, quick=False)
+    assert s == rt.RingTestSettings(10, (90.0, 135.0), 0.1) and base.learning_vector.fusion == "vector_sum"
+    assert base.walks == ModelConfig().walks and exp.rotate_after_walks == [1, 3]
+    qbase, _, q = rt.ringtest_configs(None, quick=True)
+    assert q == rt.RingTestSettings(3, (90.0,), 0.1)
+    # reproduce's quick overlay, then the ring test's: two walks, a short first walk, releases at 1-2 m
+    w, h = qbase.walks, qbase.homing
+    assert (w.n_walks, w.first_planned_steps, w.first_scan_interval) == (2, 40, 10)
+    assert (h.distances_m, h.directions_deg, h.max_steps) == ([1, 2], [0, 90, 180, 270], 40)
+    flags = rt.ringtest_configs(None, quick=True, n_agents=5, rotations_deg=[45], margin=0.2)[2]
+    assert flags == rt.RingTestSettings(5, (45.0,), 0.2)
+    with pytest.raises(rt.RingTestError, match="--margin"):
+        rt.ringtest_configs(None, quick=False, margin=1.5)
