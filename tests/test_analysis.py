@@ -12,7 +12,14 @@ import torch
 from scipy import stats as st
 
 from neuroant.analysis import figures, measures, report, statistics, targets
-from neuroant.sim.records import STEP_DONE, STEP_LV, STEP_PIROUETTE, STEP_RANDOM, STEP_START, WalkRecord
+from neuroant.sim.records import (
+    STEP_DONE,
+    STEP_LV,
+    STEP_PIROUETTE,
+    STEP_RANDOM,
+    STEP_START,
+    WalkRecord,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 

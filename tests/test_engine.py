@@ -8,8 +8,8 @@ import math
 
 import pytest
 import torch
-
 from helpers import SyntheticEye, same
+
 from neuroant.analysis import figures as fig
 from neuroant.analysis import measures as ms
 from neuroant.brain import LateralHorn, LearningVector, PathIntegrator, cues

@@ -17,7 +17,12 @@ from neuroant.brain.learning_vector import (
     probe_angles,
     visual_direction,
 )
-from neuroant.config import FITTABLE_LV, ConfigError, LearningVectorConfig, RingAttractorConfig
+from neuroant.config import (
+    FITTABLE_LV,
+    ConfigError,
+    LearningVectorConfig,
+    RingAttractorConfig,
+)
 
 F64 = torch.float64
 PI = math.pi

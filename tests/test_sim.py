@@ -6,14 +6,20 @@ import math
 
 import pytest
 import torch
+from helpers import SyntheticEye, same
 
 from neuroant.config import ModelConfig
 from neuroant.sim import random as rng
 from neuroant.sim.homing import homing_test
-from neuroant.sim.records import STEP_DONE, STEP_LV, STEP_PIROUETTE, STEP_RANDOM, STEP_START
+from neuroant.sim.records import (
+    STEP_DONE,
+    STEP_LV,
+    STEP_PIROUETTE,
+    STEP_RANDOM,
+    STEP_START,
+)
 from neuroant.sim.schedule import is_pirouette, planned_schedule
 from neuroant.sim.walks import Brain, run_learning_walks
-from helpers import SyntheticEye, same
 
 
 def _tiny(**walks) -> ModelConfig:

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 import torch
+from helpers import SyntheticEye
 
 from neuroant.analysis import measures
 from neuroant.analysis.surrogates import (
@@ -22,7 +23,6 @@ from neuroant.analysis.surrogates import (
 )
 from neuroant.config import ModelConfig
 from neuroant.sim.walks import run_learning_walks
-from helpers import SyntheticEye
 
 
 def _random_walk(n: int, seed: int, turn: float = 0.5) -> torch.Tensor:

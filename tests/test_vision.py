@@ -7,6 +7,7 @@ from types import SimpleNamespace
 
 import pytest
 import torch
+from helpers import rel_l1
 
 from neuroant.vision import (
     AmplitudeGrid,
@@ -23,7 +24,6 @@ from neuroant.vision import (
 )
 from neuroant.vision.zernike import encode_sky
 from neuroant.world import World
-from helpers import rel_l1
 
 
 @pytest.fixture(scope="module")

@@ -8,11 +8,11 @@ from types import SimpleNamespace
 
 import pytest
 import torch
+from helpers import rel_l1
 
 from neuroant.vision import Eye, VisionInputError
 from neuroant.vision.kernel import KernelUnavailableError, load_kernel
 from neuroant.world import World
-from helpers import rel_l1
 
 # Fraction of pixels the two backends may label differently: they differ only where atan2/atan
 # round differently (double-evaluated here, SLEEF's in torch), ~never on the reference poses.

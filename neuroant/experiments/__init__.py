@@ -2,7 +2,9 @@
 
 - :mod:`neuroant.experiments.runner`  -- stage store, fingerprints, world/eye factory, progress, outputs.
 - :mod:`neuroant.experiments.config`  -- :class:`ExperimentConfig`, presets and overlays (``configs/``).
+- :mod:`neuroant.experiments.outputs` -- ``--out`` checks, ``--overwrite``'s layout, the Ctrl-C line.
 - :mod:`neuroant.experiments.reproduce` -- the paper's experiments (``neuroant reproduce``).
+- :mod:`neuroant.experiments.ringtest` -- vector sum against ring attractor (``neuroant ringtest``).
 
 **A new experiment** is one module here (its stages as functions of the runner, then analysis,
 figures and report) and one TOML in ``configs/``; the CLI registers it as a subcommand. A preset
