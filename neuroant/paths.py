@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import tempfile
 from pathlib import Path
 
 from neuroant.errors import NeuroantError
@@ -26,6 +27,17 @@ def _existing_ancestor(path: Path) -> Path:
             break
         p = p.parent
     return p
+
+
+def writable(folder: Path) -> bool:
+    """Can a file be created in ``folder``? (``os.access`` alone says yes to root on a read-only mount.)"""
+    if not os.access(folder, os.W_OK | os.X_OK):
+        return False
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            return True
+    except OSError:
+        return False
 
 
 def check_output(path: str | Path, kind: str, flag: str = "--out") -> Path:
@@ -48,7 +60,8 @@ def check_output(path: str | Path, kind: str, flag: str = "--out") -> Path:
     if not anc.is_dir():
         raise OutputPathError(f"{flag} {p}: {anc} is a file, so nothing can be created under it")
     target = p if p.exists() else anc
-    if not os.access(target, os.W_OK | (os.X_OK if target.is_dir() else 0)):
+    ok = writable(target) if target.is_dir() else os.access(target, os.W_OK)
+    if not ok:
         raise OutputPathError(f"{flag} {p}: {target} is not writable")
     return p
 

@@ -130,9 +130,12 @@ def test_a_second_run_in_the_same_out_is_refused_and_overwrite_starts_clean(quic
     assert cli_main(["reproduce", "--quick", "--preset", "empty-world", "--out", str(out), "--no-progress",
                      "--overwrite"]) == 0
     left = {p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()}
-    figures = set(json.loads((out / "metrics.json").read_text())["figures"].values())
+    metrics = json.loads((out / "metrics.json").read_text())
+    figures, files = set(metrics["figures"].values()), set(metrics["files"].values())
+    files |= {f.replace(".safetensors", ".json") for f in files if f.endswith(".safetensors")}  # the sidecars
     assert left == {"notes.txt", "state.json", "stages/walks-empty-world.pt", "metrics.json", "walks.csv",
-                    "homing.csv", "report.md", *figures}
+                    "homing.csv", "report.md", *figures, *files}
+    assert "agents/empty-world.json" in left and "agents/baseline.json" not in left  # the first run's agents went
     assert json.loads((out / "state.json").read_text())["done"].keys() == {"walks-empty-world"}
 
 
@@ -141,9 +144,9 @@ def test_bad_out_and_failed_start_leave_no_folder(tmp_path, capsys):
     f.write_text("x")
     capsys.readouterr()
     assert cli_main(["reproduce", "--quick", "--out", str(f / "out"), "--no-progress"]) == 2
-    assert f"--out {f / 'out'}: lies under {f}, which is a file" in capsys.readouterr().err
+    assert f"--out {f / 'out'}: {f} is a file, so nothing can be created under it" in capsys.readouterr().err
     assert cli_main(["reproduce", "--quick", "--out", str(f), "--no-progress"]) == 2
-    assert f"--out {f}: is a file" in capsys.readouterr().err
+    assert f"--out {f}: is an existing file, not a folder" in capsys.readouterr().err
     bad_world = tmp_path / "bad.npz"  # exists, so it passes the start-up checks, and fails to load in a stage
     bad_world.write_bytes(b"not a world")
     bad_cfg = tmp_path / "bad.toml"

@@ -195,12 +195,13 @@ def test_stages_need_walks():
 
 def test_out_dir_that_is_a_file_or_under_one_is_refused_naming_it(tmp_path):
     from neuroant.experiments.outputs import OutputDirError, check_out_dir
+    from neuroant.paths import OutputPathError
 
     f = tmp_path / "a_file"
     f.write_text("x")
-    with pytest.raises(OutputDirError, match=rf"{f}: is a file"):
+    with pytest.raises(OutputPathError, match=rf"{f}: is an existing file, not a folder"):
         check_out_dir(f, False, False, ())
-    with pytest.raises(OutputDirError, match=rf"{f / 'sub' / 'out'}: lies under {f}, which is a file"):
+    with pytest.raises(OutputPathError, match=rf"{f / 'sub' / 'out'}: {f} is a file, so nothing can be created under it"):
         check_out_dir(f / "sub" / "out", False, False, ())
     with pytest.raises(OutputDirError, match="exclude each other"):
         check_out_dir(tmp_path / "new", True, True, ())

@@ -1,6 +1,6 @@
 """How far the ring attractor agrees with the vector sum: statically, step by step, behaviourally.
 
-The analyses of the ring test (:mod:`neuroant.ringtest`), as functions of its data:
+The analyses of the ring test (:mod:`neuroant.experiments.ringtest`), as functions of its data:
 
 - :func:`static_sweep`: two cues, conflict x weight ratio, the ring's decoded angle against the
   vector sum's, and where the ring turns winner-take-all.

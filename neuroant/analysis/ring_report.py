@@ -1,4 +1,4 @@
-"""The ring test's ``report.md`` (:mod:`neuroant.ringtest`): one function per section of the report.
+"""The ring test's ``report.md`` (:mod:`neuroant.experiments.ringtest`): one function per section of the report.
 
 ``m`` is the run's metrics (what ``ringtest.json`` holds); the sections follow the four parts of
 the test: static agreement, step-level agreement, behavioural equivalence, predictions.

@@ -22,13 +22,11 @@ holds no file of a run's layout is refused rather than "overwritten": it is not 
 from __future__ import annotations
 
 import json
-import os
 import shlex
-import tempfile
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
-from neuroant.errors import NeuroantError
+from neuroant.paths import OutputPathError, check_output
 
 __all__ = ["OutputDirError", "RunInterrupted", "check_out_dir", "clear_outputs", "interrupt_line",
            "owned_files", "resume_command"]
@@ -38,8 +36,9 @@ RUNNER_LAYOUT = ("state.json", "stages/*.pt")
 _TEMP = ".*.tmp"  # analysis.report's atomic writers: ``.<name>.<random>.tmp`` next to the target
 
 
-class OutputDirError(NeuroantError, ValueError):
-    """``--out`` cannot take this run (a file, under a file, not writable, or holds another run)."""
+class OutputDirError(OutputPathError):
+    """``--out`` cannot take this run: it holds another run, or is not empty (the path itself is
+    :func:`neuroant.paths.check_output`'s, which raises the parent :class:`OutputPathError`)."""
 
 
 class RunInterrupted(KeyboardInterrupt):
@@ -51,17 +50,6 @@ class RunInterrupted(KeyboardInterrupt):
         self.finished, self.out_dir = finished, Path(out_dir)
 
 
-def _probe_writable(folder: Path) -> bool:
-    """Can a file be created in ``folder``? (``os.access`` alone says yes to root on a read-only mount.)"""
-    if not os.access(folder, os.W_OK | os.X_OK):
-        return False
-    try:
-        with tempfile.TemporaryFile(dir=folder):
-            return True
-    except OSError:
-        return False
-
-
 def check_out_dir(out_dir: str | Path, resume: bool, overwrite: bool, layout: Sequence[str]) -> bool:
     """Raise :class:`OutputDirError` (naming the path) unless ``out_dir`` can take the run; no side effects.
 
@@ -70,17 +58,7 @@ def check_out_dir(out_dir: str | Path, resume: bool, overwrite: bool, layout: Se
     out = Path(out_dir)
     if resume and overwrite:
         raise OutputDirError("--resume and --overwrite exclude each other: continue a run, or start it afresh")
-    if out.exists() and not out.is_dir():
-        raise OutputDirError(f"--out {out}: is a file, not a folder")
-    probe = out
-    while not probe.exists():  # the nearest existing ancestor is where the folder will be created
-        if probe.parent == probe:
-            break
-        probe = probe.parent
-    if probe != out and not probe.is_dir():
-        raise OutputDirError(f"--out {out}: lies under {probe}, which is a file")
-    if not _probe_writable(probe):
-        raise OutputDirError(f"--out {out}: {probe} is not writable")
+    check_output(out, "dir")  # the path itself: not a file, not under a file, writable
     if not out.exists() or not any(out.iterdir()) or resume:
         return out.exists()
     if not overwrite:

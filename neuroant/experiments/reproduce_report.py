@@ -58,6 +58,9 @@ def _walk_figures(setup: Setup, p: Preset, rows: list[dict], out: Path, add, tar
     add(f"{k}_distance", fig.plot_distance_over_steps(recs, out / f"{k}_distance.png"))
     add(f"{k}_measures", fig.plot_measures_vs_targets(rows, out / f"{k}_measures_vs_biology.png", targets=targets))
     add(f"{k}_mbon", fig.plot_mbon_traces(recs, out / f"{k}_mbon_traces.png"))
+    mbc = p.model.mushroom_body  # what bounds vision's weight (the audit): per-step novelty and F_V
+    add(f"{k}_familiarity", fig.plot_familiarity_by_walk(recs, out / f"{k}_familiarity_by_walk.png",
+                                                         mbc.familiarity_scale, mbc.n_kc))
     w = min(1, len(recs) - 1)
     add(f"{k}_weights_within", fig.plot_cue_weights_within_walk(recs[w], out / f"{k}_cue_weights_lw{w + 1}.png",
                                                                title=WALK_LABELS[w]))
@@ -199,8 +202,8 @@ def _preset_section(md: Markdown, setup: Setup, name: str, pm: dict, figs: dict[
         f"Median maximum distance grows every walk: {rt.yes_no(ch['max_distance_grows'])}; "
         f"area grows: {rt.yes_no(ch['area_grows'])}; end-of-walk MBON falls: {rt.yes_no(ch['mbon_falls'])}."
     )
-    for key in (f"{k}_trajectories", f"{k}_odour_wind", f"{k}_distance", f"{k}_measures", f"{k}_mbon", f"{k}_heatmaps",
-                f"{k}_weights_within", f"{k}_weights_across"):
+    for key in (f"{k}_trajectories", f"{k}_odour_wind", f"{k}_distance", f"{k}_measures", f"{k}_mbon",
+                f"{k}_familiarity", f"{k}_heatmaps", f"{k}_weights_within", f"{k}_weights_across"):
         if key in figs:
             md.image(setup.out_dir / figs[key], key)
     if "homing" in pm:

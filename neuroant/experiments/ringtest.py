@@ -58,14 +58,17 @@ import torch
 # (tests and notebooks call rt.static_sweep, rt.replay_walks, rt.required_sample_size, ...).
 from neuroant import __version__
 from neuroant.analysis import measures as ms
-from neuroant.analysis.agreement import (
+from neuroant.analysis.agreement import (  # noqa: F401
     HOMING_BANDS,
+    STATIC_RATIOS,
     WALK_MEASURES,
     behavioural_equivalence,
     homing_table,
     replay_check,
+    resultant_ratio,
     static_sweep,
     step_agreement,
+    step_disagreement_deg,
 )
 from neuroant.analysis.figures import (
     plot_equivalence,
@@ -75,12 +78,16 @@ from neuroant.analysis.figures import (
     plot_static_sweep,
     plot_step_agreement,
 )
-from neuroant.analysis.measures import downwind_lean_m, inward_index
+from neuroant.analysis.measures import downwind_lean_m, inward_index  # noqa: F401
 from neuroant.analysis.ring_report import fmt, verdict, write_report
-from neuroant.analysis.statistics import (
+from neuroant.analysis.statistics import (  # noqa: F401
+    equivalence_rows,
+    power_t_test,
     prediction_row,
+    required_sample_size,
 )
 from neuroant.brain import MushroomBody
+from neuroant.brain.central_complex import wrap_angle  # noqa: F401
 from neuroant.config import ConfigError, ModelConfig
 from neuroant.errors import NeuroantError
 from neuroant.experiments.config import (
@@ -95,8 +102,9 @@ from neuroant.experiments.config import (
 from neuroant.experiments.outputs import check_out_dir
 from neuroant.experiments.runner import Runner, world_identity
 from neuroant.sim.homing import HomingResult, homing_test
-from neuroant.sim.replay import StepReplay, replay_walks
-from neuroant.sim.walks import (
+from neuroant.sim.replay import StepReplay, replay_walk, replay_walks  # noqa: F401
+from neuroant.sim.walks import (  # noqa: F401
+    Brain,
     LearningWalkResult,
     continue_walks,
     run_learning_walks,

@@ -174,6 +174,8 @@ class StageStore:
             state = json.loads(self.state_path.read_text())
         except (OSError, ValueError) as e:
             raise StageError(f"{self.state_path}: not a readable run record ({e})") from e
+        if not isinstance(state, dict):
+            raise StageError(f"{self.state_path}: not a run record (a JSON {type(state).__name__}, not an object)")
         if state.get("fingerprint") != self.fingerprint:
             old = state.get("settings")
             why = f" ({_differences(old, self.settings)})" if isinstance(old, dict) and self.settings else ""

@@ -164,8 +164,10 @@ def run_learning_walks(
     for k in range(config.walks.n_walks):
         planned, interval = planned_schedule(config.walks, k, n_agents, prev_steps, prev_scans)
         walk_eye = eye_for_walk(k) if eye_for_walk is not None else eye
-        if bar is not None:
+        if bar is not None:  # the total grows walk by walk: each walk's planned agent-steps are known at its start
             bar.set_description(f"learning walk {k + 1}/{config.walks.n_walks}")
+            bar.total = (bar.total or 0) + int(planned.sum())
+            bar.refresh()
         rec = learning_walk(k, brain, walk_eye, config, keys, planned, interval,
                             on_step=(bar.update if bar is not None else None))
         records.append(rec)

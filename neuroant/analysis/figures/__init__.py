@@ -2,6 +2,7 @@
 
 - :mod:`.walks`  -- trajectories, distance over steps, measures against biology, MBON traces and maps.
 - :mod:`.homing` -- homing runs, success per release point and per stage.
+- :mod:`.audit`  -- the fidelity audit: per-step novelty and visual familiarity per walk.
 - :mod:`.cues`   -- cue weights within and across walks, two groups compared.
 - :mod:`.predictions` -- the rotated panorama against its control, the plume field with its wind.
 - :mod:`.ring`   -- the ring test's static sweep, step agreement, equivalence, trajectories,
@@ -13,6 +14,7 @@ output is deterministic (no random jitter, no timestamps in the PNG). The public
 constants are re-exported here: ``from neuroant.analysis import figures as fig; fig.plot_trajectories(...)``.
 """
 
+from neuroant.analysis.figures.audit import plot_familiarity_by_walk
 from neuroant.analysis.figures.cues import (
     plot_cue_weights_across_walks,
     plot_cue_weights_within_walk,
@@ -52,6 +54,7 @@ from neuroant.analysis.figures.walks import (
 )
 
 __all__ = [
+    "plot_familiarity_by_walk",
     "DPI", "FUSION_COLORS", "GROUP_COLORS", "MBON_LABEL", "OKABE_ITO",
     "WALK_COLORS",
     "plot_cue_weights_across_walks", "plot_cue_weights_within_walk", "plot_distance_over_steps", "plot_equivalence",

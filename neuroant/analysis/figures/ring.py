@@ -1,6 +1,6 @@
-"""Figures of the ring test (:mod:`neuroant.ringtest`): vector-sum against ring-attractor fusion.
+"""Figures of the ring test (:mod:`neuroant.experiments.ringtest`): vector-sum against ring-attractor fusion.
 
-``static`` is :func:`neuroant.ringtest.static_sweep`'s result, ``replays`` map the population
+``static`` is :func:`neuroant.analysis.agreement.static_sweep`'s result, ``replays`` map the population
 (the fusion it walked with) to its walks' :class:`~neuroant.sim.replay.StepReplay`, ``eq`` and
 ``preds`` are the ring test's equivalence and prediction metrics, ``results`` map the fusion to
 its :class:`~neuroant.sim.walks.LearningWalkResult`.
