@@ -59,11 +59,15 @@ def test_world_out_under_a_file_or_a_folder(capsys, a_file, tmp_path):
     _fails(capsys, ["world", "--out", str(tmp_path)], "--out", "is a folder")
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root writes anywhere")
-def test_out_read_only(capsys, tmp_path):
+def test_out_read_only(capsys, tmp_path, monkeypatch):
     ro = tmp_path / "ro"
     ro.mkdir()
     ro.chmod(0o500)
+    if os.geteuid() == 0:  # root writes anywhere: make the folder read-only as far as the check can tell
+        import neuroant.paths
+
+        real = neuroant.paths.writable
+        monkeypatch.setattr(neuroant.paths, "writable", lambda folder: folder != ro and real(folder))
     try:
         for cmd in ("reproduce", "fit", "ringtest"):
             _fails(capsys, [cmd, "--out", str(ro / "run")], "--out", "not writable")
