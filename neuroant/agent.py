@@ -27,6 +27,7 @@ import torch
 
 from neuroant import __version__
 from neuroant.errors import NeuroantError
+from neuroant.integrity import read_verified
 
 FORMAT = "neuroant-agent"
 FORMAT_VERSION = 1
@@ -127,14 +128,7 @@ def load_agent(path: str | Path) -> SavedAgent:
 
     p = Path(path)
     meta = _sidecar(p)
-    try:
-        data = p.read_bytes()
-    except OSError as e:
-        raise AgentError(f"{p}: cannot read the agent's tensors ({e})") from e
-    digest = hashlib.sha256(data).hexdigest()
-    if digest != meta["sha256"]:
-        raise AgentError(f"{p}: SHA-256 {digest[:16]}... differs from {meta['sha256'][:16]}... in "
-                         f"{sidecar_path(p).name}: the file was changed after it was saved; refusing to load it")
+    data = read_verified(p, meta["sha256"], AgentError, "the agent's tensors", sidecar_path(p).name)
     try:
         tensors = st_load(data)
     except (SafetensorError, ValueError) as e:

@@ -8,7 +8,6 @@ nothing here computes a result.
 from __future__ import annotations
 
 import csv
-import hashlib
 import io
 import json
 import math
@@ -21,6 +20,7 @@ import numpy as np
 import torch
 
 from neuroant.errors import NeuroantError
+from neuroant.integrity import file_digest  # noqa: F401 (re-exported: reports name their inputs by digest)
 
 
 class ReportError(NeuroantError, ValueError):
@@ -200,14 +200,3 @@ class Markdown:
 
     def write(self, path: str | Path) -> Path:
         return atomic_write_text(path, self.text())
-
-
-def file_digest(path: str | None) -> str | None:
-    """First 16 hex digits of the file's SHA-256, or None if ``path`` is not a file (e.g. "default")."""
-    if path is None or not os.path.isfile(path):
-        return None
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()[:16]

@@ -43,6 +43,7 @@ from neuroant.experiments.outputs import (
     clear_outputs,
     remove_if_empty,
 )
+from neuroant.integrity import read_verified, sha256_file
 
 __all__ = [
     "ResumeError",
@@ -92,15 +93,6 @@ def check_plain(obj: Any, where: str) -> None:
         return
     raise StageError(f"{where}: {type(obj).__name__} is not plain data (tensors, numbers, strings, dicts, lists); "
                      "convert it (e.g. dataclasses.asdict, torch.from_numpy) before saving")
-
-
-def sha256_file(path: str | Path) -> str:
-    """The full hex SHA-256 of a file's bytes."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def world_identity(name: str) -> dict[str, Any]:
@@ -210,14 +202,7 @@ class StageStore:
             raise StageError(f"stage {name!r} has not finished (finished: {', '.join(self.done) or 'none'})")
         entry = self.done[name]
         path = self.dir / entry["file"]
-        try:
-            data = path.read_bytes()
-        except OSError as e:
-            raise StageError(f"{path}: cannot read stage {name!r} ({e})") from e
-        digest = hashlib.sha256(data).hexdigest()
-        if digest != entry["sha256"]:
-            raise StageError(f"{path}: SHA-256 {digest[:16]}... differs from the one recorded in {self.state_path} "
-                             f"({entry['sha256'][:16]}...): the file was changed after the run; refusing to load it")
+        data = read_verified(path, entry["sha256"], StageError, f"stage {name!r}", str(self.state_path))
         try:  # weights_only: the unpickler builds only tensors and plain containers, never calls code
             payload = torch.load(io.BytesIO(data), weights_only=True)
         except Exception as e:  # whatever a foreign file makes the unpickler raise, the answer is the same
