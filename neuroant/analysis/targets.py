@@ -144,9 +144,8 @@ class Targets:
             raise TargetsError(f"statistic: {statistic!r} is not one of {STATISTICS}")
 
 
-def load_targets(path: str | Path | None = None) -> Targets:
-    """Load, validate and resolve a targets CSV (default: :func:`default_targets_path`)."""
-    p = default_targets_path() if path is None else Path(path)
+def _read_rows(p: Path) -> tuple[list[str], list]:
+    """The header and the ``(line, stripped row, raw row)`` triples of the CSV ``p``."""
     if not p.is_file():
         raise TargetsError(f"targets file not found: {p}")
     try:  # utf-8-sig: Excel's "CSV UTF-8" starts with a byte-order mark
@@ -180,7 +179,11 @@ def load_targets(path: str | Path | None = None) -> Targets:
             raise TargetsError(f"{p} line {reader.line_num}: not readable CSV ({e})") from None
     if not raw:
         raise TargetsError(f"{p}: no data rows")
+    return header, raw
 
+
+def _parse_rows(p: Path, header: list[str], raw: list) -> dict[tuple[int, str], dict]:
+    """Each row validated, keyed by ``(walk, statistic)``."""
     parsed: dict[tuple[int, str], dict] = {}
     for line, r, orig in raw:
         if None in orig:
@@ -209,7 +212,11 @@ def load_targets(path: str | Path | None = None) -> Targets:
             raise TargetsError(f"{where}: duplicate row (first on line {parsed[(walk, stat)]['line']})")
         parsed[(walk, stat)] = {"line": line, "mean": mean, "sd": sd, "rel": rel,
                                 "source": r["source"], "note": r["note"]}
+    return parsed
 
+
+def _check_complete(p: Path, parsed: dict) -> None:
+    """Every statistic has walks 1..K, every ``relative_to`` a row to refer to."""
     for stat in STATISTICS:
         walks = sorted(w for w, s in parsed if s == stat)
         if walks and walks != list(range(1, walks[-1] + 1)):
@@ -220,6 +227,9 @@ def load_targets(path: str | Path | None = None) -> Targets:
             raise TargetsError(f"{p} line {e['line']} (walk {walk}, {stat}), column 'relative_to': "
                                f"no row for walk {e['rel']}, {stat}")
 
+
+def _resolve_all(p: Path, parsed: dict) -> dict:
+    """The absolute mean and s.d. of every row (relative rows multiplied out, cycles refused)."""
     resolved: dict[tuple[int, str], tuple[float, float]] = {}
 
     def resolve(key: tuple[int, str], chain: tuple[int, ...]) -> tuple[float, float]:
@@ -248,7 +258,16 @@ def load_targets(path: str | Path | None = None) -> Targets:
         rel = e["rel"] is not None
         entries[key] = TargetEntry(key[0], key[1], m, s, e["rel"], e["mean"] if rel else math.nan,
                                    e["sd"] if rel else math.nan, e["source"], e["note"])
-    return Targets(p, entries)
+    return entries
+
+
+def load_targets(path: str | Path | None = None) -> Targets:
+    """Load, validate and resolve a targets CSV (default: :func:`default_targets_path`)."""
+    p = default_targets_path() if path is None else Path(path)
+    header, raw = _read_rows(p)
+    parsed = _parse_rows(p, header, raw)
+    _check_complete(p, parsed)
+    return Targets(p, _resolve_all(p, parsed))
 
 
 # Plain decimals only: Python's int()/float() also take 1_000, non-ASCII digits, inf and nan.
