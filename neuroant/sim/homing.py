@@ -92,17 +92,17 @@ class HomingPolicy:
     """Displaced agents homing on vision and innate olfaction (spec section 7).
 
     The batch is ``n`` agents x ``R`` releases, agent-major (``R`` walkers per MB agent).
-    ``walker_keys (n R,)``; the agent heads along theta_H (vector sum), or turns onto the ring
-    attractor's bump with the steering read-out (``fusion='ring_attractor'``), plus von Mises
-    noise; with no cue at all it keeps its heading.
+    ``walker_keys (n R,)``; the agent heads along theta_H (vector sum), or, given the layer's
+    ``ring`` (ring-attractor fusion), turns onto the bump with the CX steering read-out; plus von
+    Mises noise; with no cue at all it keeps its heading.
     """
 
     keep_graph = False
     integrates_path = False
 
-    def __init__(self, config: ModelConfig, walker_keys: torch.Tensor, release_xy_m: torch.Tensor, fusion: str):
+    def __init__(self, config: ModelConfig, walker_keys: torch.Tensor, release_xy_m: torch.Tensor, ring=None):
         hc, lvc = config.homing, config.learning_vector
-        self.config, self.hc, self.fusion = config, hc, fusion
+        self.config, self.hc, self.ring = config, hc, ring
         self.keys, self.release_xy_m = walker_keys, release_xy_m
         self.dt = torch.float64
         B = walker_keys.shape[0]
@@ -191,8 +191,7 @@ def homing_test(
     brain = Brain(mb=MushroomBody.concat(stage_mbs), lh=LateralHorn(config=config.lateral_horn),
                   pi=PathIntegrator(config=config.path_integration),
                   lv=LearningVector(lv_cfg.learning_vector, ring_config=config.ring_attractor))  # fmt: skip
-    policy = HomingPolicy(config, walker_keys, release_xy, fusion)
-    policy.ring = brain.lv.ring
+    policy = HomingPolicy(config, walker_keys, release_xy, ring=brain.lv.ring)
     bar = None
     if progress:
         from tqdm.auto import tqdm
