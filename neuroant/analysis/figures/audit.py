@@ -25,7 +25,7 @@ def plot_familiarity_by_walk(records: Sequence[WalkRecord], path: str | Path, fa
     f = [audit.visual_familiarity(rec, familiarity_scale, n_kc) for rec in records]
     for ax, data, label in ((ax_r, r, MBON_LABEL), (ax_f, f, "visual familiarity $F_V$")):
         for k, d in enumerate(data):
-            boxes(ax, [d], x[k : k + 1], walk_color(k), width=0.6)
+            boxes(ax, [d], x[k : k + 1], walk_color(k), width=0.6, points=False)  # thousands of steps
         ax.set_xticks(x, [walk_label(walk_labels, k) for k in range(len(records))])
         ax.set_ylabel(label)
         ax.set_xlim(-0.6, len(records) - 0.4)
