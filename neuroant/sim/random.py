@@ -111,15 +111,19 @@ class BlockDraws:
     von Mises draw and, in its first two, a Box-Muller normal.
     """
 
-    BLOCK = 128
+    BLOCK = 128  # steps per block, fewer for big batches (BLOCK_VALUES bounds a block's size)
+    BLOCK_VALUES = 1 << 21
 
     def __init__(self, keys: torch.Tensor, walk: int, streams: dict[str, Stream], dtype=torch.float64):
         self.keys, self.walk, self.streams, self.dtype = keys, int(walk), dict(streams), dtype
         self._k = _hash32(keys & _MASK32)
         self._blocks: dict[str, tuple[int, torch.Tensor]] = {}
 
+    def _steps(self, stream: Stream) -> int:
+        return max(1, min(self.BLOCK, self.BLOCK_VALUES // max(1, self.keys.shape[0] * stream.n)))
+
     def _block(self, stream: Stream, t0: int) -> torch.Tensor:
-        steps = torch.arange(t0, t0 + self.BLOCK, dtype=torch.int64) + stream.step_offset
+        steps = torch.arange(t0, t0 + self._steps(stream), dtype=torch.int64) + stream.step_offset
         ctr = ((self.walk * (1 << 20) + steps) << 8) | stream.id
         c = torch.arange(stream.n, dtype=torch.int64)[None, :] + ((ctr * 0x10000) & _MASK32)[:, None]
         c = _hash32((c ^ ((ctr >> 16) * _GOLDEN)[:, None]) & _MASK32)  # (T, n)
@@ -130,7 +134,7 @@ class BlockDraws:
 
     def uniform(self, name: str, t: int) -> torch.Tensor:
         """``(B, n)`` uniforms of stream ``name`` at step ``t``."""
-        t0 = t - t % self.BLOCK
+        t0 = t - t % self._steps(self.streams[name])
         cached = self._blocks.get(name)
         if cached is None or cached[0] != t0:
             cached = (t0, self._block(self.streams[name], t0))

@@ -50,6 +50,30 @@ def _per_agent(mb, r_vpn: torch.Tensor, fn) -> torch.Tensor:
     return out.reshape(r_vpn.shape[0], *lead)
 
 
+def _read_views(mb, amp: torch.Tensor, idx: torch.Tensor, li: torch.Tensor, B: int, V: int, learn: torch.Tensor):
+    """The MB's reading of the rendered views ``amp`` (the agents' ``idx``, then ``V`` probes each of ``li``):
+    ``r_mbon (B,)`` of the view, ``(B, V)`` probe novelty and the probes' ``(B, V, n_vpn)`` input.
+
+    Pirouetting agents learn between the two readings (the view's novelty is read before learning,
+    the probes' after). With several walkers per agent and nothing to learn (the homing test) the
+    views and probes are read in one batch: the MB's batches are its costliest operation.
+    """
+    n_vpn, n_view = mb.config.n_vpn, idx.shape[0]
+    if B > mb.n_agents and not bool(learn.any()):
+        r_all = torch.zeros(B, 1 + V, n_vpn, dtype=amp.dtype)
+        r_all[:, 0].index_put_((idx,), amp[:n_view])
+        r_all[:, 1:].index_put_((li,), amp[n_view:].view(-1, V, n_vpn))
+        novelty = _per_agent(mb, r_all, mb.novelty)
+        return novelty[:, 0], novelty[:, 1:], r_all[:, 1:]
+    r_vpn = torch.zeros(B, n_vpn, dtype=amp.dtype).index_put_((idx,), amp[:n_view])
+    r_mbon = _per_agent(mb, r_vpn, mb.novelty)
+    if bool(learn.any()):
+        mb.learn(r_vpn.detach(), learn)
+    r_vpn_p = torch.zeros(B, V, n_vpn, dtype=amp.dtype).index_put_((li,), amp[n_view:].view(-1, V, n_vpn))
+    probes = _per_agent(mb, r_vpn_p, mb.novelty) if li.shape[0] else torch.zeros(B, V, dtype=r_mbon.dtype)
+    return r_mbon, probes, r_vpn_p
+
+
 def _theta_v(signal: torch.Tensor, angles: torch.Tensor, senses: Senses, grad: bool) -> torch.Tensor:
     """theta_V from the probes' ``signal (B, P)``; its forward value depends on the options only."""
     tau = senses.visual_temperature
@@ -83,22 +107,19 @@ def sense(brain, eye, state: WalkState, plan: Plan, senses: Senses, sigma_m: tor
         src = xy if grad else xy.detach()
         pts = torch.cat([src[idx], (src[li, None, :] + offsets).reshape(-1, 2)])
         amp = eye.amplitudes(pts).clamp_min(0.0).to(mb_dt)
-        r_vpn = torch.zeros(B, n_vpn, dtype=mb_dt).index_put((idx,), amp[: idx.shape[0]])
-        r_mbon = _per_agent(mb, r_vpn, mb.novelty).to(dt)
-    if bool(plan.learn.any()):
-        mb.learn(r_vpn.detach(), plan.learn)
+        r_mbon, probe_novelty, r_vpn_p = _read_views(mb, amp, idx, li, B, V, plan.learn)
+        r_mbon = r_mbon.to(dt)
     theta_v = torch.zeros(B, dtype=dt)
     aimless = torch.zeros(B, dtype=torch.bool)  # every probe equally novel: vision points nowhere
     if li.shape[0]:
         with torch.set_grad_enabled(grad):
-            r_vpn_p = torch.zeros(B, V, n_vpn, dtype=mb_dt).index_put((li,), amp[idx.shape[0]:].view(-1, V, n_vpn))
-            signal = _per_agent(mb, r_vpn_p, mb.novelty).to(dt)
+            signal = probe_novelty.to(dt)
             if mbon_noise is not None and senses.mbon_noise_sd > 0:
                 signal = signal + senses.mbon_noise_sd * mbon_noise
             if senses.signal == "normalised":
                 signal = signal / _per_agent(mb, r_vpn_p, mb.active_kcs).to(dt).clamp_min(1.0)
             signal = signal.view(B, len(senses.probe_distances_m), -1).sum(1)
-            ang_all = torch.zeros(B, ang.shape[1], dtype=dt).index_put((li,), ang)
+            ang_all = torch.zeros(B, ang.shape[1], dtype=dt).index_put_((li,), ang)
             theta_v = _theta_v(signal, ang_all, senses, grad).to(dt)
             s = signal.detach()
             aimless = plan.probe & (s.amax(1) == s.amin(1))
