@@ -141,6 +141,39 @@ def test_gradient_matches_finite_differences():
         assert float(ev.grad[i]) == pytest.approx(fd, rel=1e-4, abs=1e-10), names[i]
 
 
+def test_segment_checkpointing_leaves_the_walk_and_its_gradient_unchanged():
+    """Vision in the gradient, float64 MB: the loss gradient with the walk recomputed in segments
+    (7 steps, not aligned with the pirouettes: a segment starts mid-interval; 1 step) equals the
+    unsegmented one to 1e-10, through two walks (the MB learnt in walk 1 carries over), PI, odour,
+    vision and the window; the records are bit for bit the same."""
+    cfg = ModelConfig.from_dict(_model(
+        mushroom_body={"surrogate_temperature": 0.01, "familiarity_scale": 2.0},
+        learning_vector={"smooth_temperature": 0.05, "weight_v_gain": 0.5},
+    ))  # fmt: skip
+    names = ["D_1", "D_2", "kappa_1", "window_k", "weight_v_gain", "scale_v", "scale_pi", "window_init_mean", "p_1",
+             "rho_2"]  # fmt: skip
+    params = FitParameters(names, cfg)
+    x = params.values().detach()
+    evs, recs = {}, {}
+    for S in (0, 7, 1):
+        options = RolloutOptions(vision_gradient="surrogate", segment_steps=S)
+        obj = Objective(cfg, SyntheticEye(), load_targets(), params, 3, seed=1, options=options, mb_dtype=torch.float64)
+        evs[S] = obj(x, grad=True)
+        brain, keys = build_population(cfg, 1, torch.arange(3), torch.float64)
+        values, lv = params.assign(x.clone().requires_grad_(True), cfg, 2)
+        recs[S] = rollout(cfg, SyntheticEye(), brain, keys, values=values, lv_constants=lv, options=options,
+                          on_walk=lambda k, w: w.xy_m.sum().backward())  # fmt: skip
+    g0 = evs[0].grad
+    assert int((g0 != 0).sum()) >= 8, dict(zip(names, g0.tolist()))
+    for S in (7, 1):
+        assert evs[S].loss == evs[0].loss
+        assert float((evs[S].grad - g0).abs().max()) <= 1e-10 * float(g0.abs().max()), (S, evs[S].grad - g0)
+        for a, b in zip(recs[0], recs[S]):
+            _same_records(a, b)
+    with pytest.raises(RolloutError, match="segment_steps"):
+        RolloutOptions(segment_steps=-1)
+
+
 # ----------------------------------------------------------------------------- parameter recovery
 
 

@@ -63,7 +63,7 @@ from neuroant.config import FITTABLE_LV, ModelConfig
 from neuroant.errors import NeuroantError
 from neuroant.sim import random as rng
 from neuroant.sim.driver import run
-from neuroant.sim.policies import FittingWalk, WalkValues
+from neuroant.sim.policies import FittingWalk, WalkValues, map_state, state_floats
 from neuroant.sim.records import WalkRecord
 from neuroant.sim.schedule import planned_schedule
 from neuroant.sim.walks import Brain, walk_record
@@ -91,8 +91,12 @@ class RolloutOptions:
     random_temperature: float = 0.5
     homing_ramp: bool = True
     odour_surrogate: bool = True
+    segment_steps: int = 0
 
     def __post_init__(self) -> None:
+        if isinstance(self.segment_steps, bool) or not isinstance(self.segment_steps, int) or self.segment_steps < 0:
+            raise RolloutError(f"RolloutOptions.segment_steps = {self.segment_steps!r} must be an integer >= 0 "
+                               "(0: no checkpointing)")
         for name, choices in (("noise", NOISES), ("vision_gradient", VISION_GRADIENTS), ("visual_mode", VISUAL_MODES)):
             if getattr(self, name) not in choices:
                 raise RolloutError(f"RolloutOptions.{name} = {getattr(self, name)!r} must be one of {list(choices)}")
@@ -217,10 +221,111 @@ def differentiable_walk(
         raise RolloutError("kappa cannot be fitted with noise='von_mises' (the exact draws are not reparameterised)")
     if bool((values.sigma_m[walk] <= 0).any()):
         raise RolloutError(f"walk {walk + 1}: odour sigma must be > 0, got {values.sigma_m[walk].item()}")
+    lv_names = [n for n in FITTABLE_LV if isinstance(getattr(brain.lv, n, None), torch.Tensor)
+                and getattr(brain.lv, n).requires_grad]  # fmt: skip
+    inputs = list(values) + [getattr(brain.lv, n) for n in lv_names]
+    if options.segment_steps > 0 and torch.is_grad_enabled() and any(x.requires_grad for x in inputs):
+        seg = _SegmentedWalk(walk, brain, eye, config, keys, planned, interval, values, options, lv_names)
+        xy, heading = _Checkpointed.apply(seg, on_step, *inputs)
+        return DiffWalk(xy_m=xy, heading_rad=heading, record=walk_record(seg.trace, planned, brain.lv.cue_names))
     policy = FittingWalk(walk, config, keys, planned, interval, values, options)
     trace = run(policy, brain, eye, on_step=on_step)
     record = walk_record(trace, planned, brain.lv.cue_names)
     return DiffWalk(xy_m=trace.xy_m, heading_rad=trace.heading_rad, record=record)
+
+
+# --------------------------------------------------------------------------------------------
+# Segment checkpointing: bounded memory through long walks
+# --------------------------------------------------------------------------------------------
+
+
+class _SegmentedWalk:
+    """One walk run without a graph, saving its state every ``segment_steps`` steps, and its
+    vector-Jacobian product by recomputing each segment with a graph, last segment first.
+
+    The forward is the same :func:`~neuroant.sim.driver.run` as the unsegmented walk (its policy
+    built with the same inputs, so every branch on ``requires_grad`` agrees); a segment is
+    re-run by that loop from its saved ``(t0, state)`` (``resume``/``stop``) with the MB's weights
+    restored to their value at ``t0`` (the MB learns in place at pirouettes) and the same keyed
+    draws, so it repeats the forward bit for bit. Memory: one segment's graph plus the saved
+    states (a few hundred kB each), whatever the walk's length.
+    """
+
+    def __init__(self, walk, brain, eye, config, keys, planned, interval, values, options, lv_names):
+        self.args = (walk, config, keys, planned, interval)
+        self.brain, self.eye, self.options, self.lv_names = brain, eye, options, lv_names
+        self.policy = FittingWalk(walk, config, keys, planned, interval, values, options)  # built with grad
+        self.trace = None
+
+    def forward(self, on_step) -> tuple[torch.Tensor, torch.Tensor]:
+        self.policy.segment_log = []
+        with torch.no_grad():
+            self.trace = run(self.policy, self.brain, self.eye, on_step=on_step)
+        self.log, self.policy = self.policy.segment_log, None
+        return self.trace.xy_m, self.trace.heading_rad
+
+    def _recompute(self, i: int, leaves: list[torch.Tensor]):
+        """Segment ``i`` re-run with a graph from ``leaves`` (copies of the inputs) and its saved start."""
+        t0, s0, w0 = self.log[i]
+        t1 = self.log[i + 1][0] if i + 1 < len(self.log) else None
+        self.brain.mb.w_kc2mbon.copy_(w0)
+        values = WalkValues(*leaves[: len(WalkValues._fields)])
+        lv = dict(zip(self.lv_names, leaves[len(WalkValues._fields):]))
+        start = None if t0 == 0 else map_state(s0, lambda x: x.detach().requires_grad_(True))
+        with lv_constants_swapped(self.brain.lv, lv):
+            policy = FittingWalk(*self.args[:5], values, self.options)
+            # segment 0 recomputes the start too (window_init_mean enters it)
+            trace = run(policy, self.brain, self.eye, resume=None if start is None else (t0, start), stop=t1)
+        return t0, start, trace
+
+    def vjp(self, inputs: list[torch.Tensor], needs_grad, g_xy: torch.Tensor, g_heading: torch.Tensor) -> list:
+        """Gradients w.r.t. ``inputs`` (those with ``needs_grad``) of ``<g_xy, xy> + <g_heading, heading>``."""
+        w_now = self.brain.mb.w_kc2mbon.clone()  # the MB as it is now (later walks may have learnt)
+        grads: list = [None] * len(inputs)
+        adjoint = None
+        try:
+            for i in reversed(range(len(self.log))):
+                with torch.enable_grad():
+                    leaves = [x.detach().requires_grad_(bool(r)) for x, r in zip(inputs, needs_grad)]
+                    t0, start, trace = self._recompute(i, leaves)
+                    n = trace.xy_m.shape[0]
+                    outs = [trace.xy_m[1:], trace.heading_rad[1:]]
+                    cots = [g_xy[t0 + 1: t0 + n], g_heading[t0 + 1: t0 + n]]
+                    if adjoint is not None:
+                        outs += state_floats(trace.state)
+                        cots += adjoint
+                    pairs = [(o, c) for o, c in zip(outs, cots) if o.requires_grad and c is not None]
+                    wrt = [x for x in leaves if x.requires_grad]
+                    wrt_state = [] if start is None else state_floats(start)
+                    got = torch.autograd.grad([o for o, _ in pairs], wrt + wrt_state, [c for _, c in pairs],
+                                              allow_unused=True) if pairs else [None] * (len(wrt) + len(wrt_state))
+                it = iter(got[: len(wrt)])
+                for j, x in enumerate(leaves):
+                    if x.requires_grad:
+                        g = next(it)
+                        if g is not None:
+                            grads[j] = g if grads[j] is None else grads[j] + g
+                adjoint = list(got[len(wrt):])
+        finally:
+            self.brain.mb.w_kc2mbon.copy_(w_now)
+        return grads
+
+
+class _Checkpointed(torch.autograd.Function):
+    """``(xy_m, heading_rad)`` of a :class:`_SegmentedWalk` as a function of its inputs (values, LV constants)."""
+
+    @staticmethod
+    def forward(ctx, seg: _SegmentedWalk, on_step, *inputs):
+        xy, heading = seg.forward(on_step)
+        ctx.seg = seg
+        ctx.save_for_backward(*inputs)
+        return xy, heading
+
+    @staticmethod
+    def backward(ctx, g_xy, g_heading):
+        g_xy = torch.zeros_like(ctx.seg.trace.xy_m) if g_xy is None else g_xy
+        g_heading = torch.zeros_like(ctx.seg.trace.heading_rad) if g_heading is None else g_heading
+        return (None, None, *ctx.seg.vjp(list(ctx.saved_tensors), ctx.needs_input_grad[2:], g_xy, g_heading))
 
 
 # --------------------------------------------------------------------------------------------

@@ -12,6 +12,12 @@ Recorded per time point (detached, float64 unless noted): ``xy_m (T, B, 2)``, ``
 ``xy_m[t]``; NaN at index 0, where no view has been read), ``pi_xy_m (T, B, 2)``, and the policy's
 extras. With ``policy.keep_graph`` the positions and headings are also kept as tensors with
 their autograd graph (fitting).
+
+Segments (checkpointed fitting, :mod:`neuroant.sim.differentiable`): ``resume=(t0, state)`` starts
+the loop at step ``t0`` from a saved state and ``stop`` ends it before step ``stop``, so a
+segment of a walk is recomputed by this same loop; a policy's optional ``at_step(t, state)`` is
+called as ``at_step(t, state, brain)`` before each step (where the fitting policy saves its
+segment starts).
 """
 
 from __future__ import annotations
@@ -85,7 +91,8 @@ class _Records:
         return out
 
 
-def run(policy, brain, eye, on_step: Callable[[int], None] | None = None) -> Trace:
+def run(policy, brain, eye, on_step: Callable[[int], None] | None = None,
+        resume: tuple[int, WalkState] | None = None, stop: int | None = None) -> Trace:
     """Run ``policy``'s walk of its ``B`` agents in ``eye`` until every agent has finished.
 
     Args:
@@ -93,11 +100,18 @@ def run(policy, brain, eye, on_step: Callable[[int], None] | None = None) -> Tra
         brain: the population's modules (``mb``, ``lh``, ``pi``, ``lv``); the MB learns in place.
         eye: ``amplitudes(xy (N, 2)) -> (N, 81)``.
         on_step: called with the number of agents that took each time step (progress bars).
+        resume: ``(t0, state)``: continue from ``state`` at step ``t0`` (a recomputed segment; the
+            records then hold only times >= t0, and the kept positions start at ``t0``).
+        stop: end before step ``stop`` (default: when every agent has finished).
     """
-    state = policy.start(brain)
+    t0, state = (0, policy.start(brain)) if resume is None else resume
     rec = _Records(policy.t_max, state, len(brain.lv.cues))
     xs, hs = ([state.xy_m], [state.heading_rad]) if policy.keep_graph else (None, None)
-    for t in range(policy.t_max):
+    at_step = getattr(policy, "at_step", None)
+    t_end = policy.t_max if stop is None else min(stop, policy.t_max)
+    for t in range(t0, t_end):
+        if at_step is not None:
+            at_step(t, state, brain)
         plan = policy.plan(state, t)
         n_active = int(plan.active.sum())
         if n_active == 0:
@@ -115,4 +129,4 @@ def run(policy, brain, eye, on_step: Callable[[int], None] | None = None) -> Tra
     T = records["active"].shape[0]
     if xs is None:
         return Trace(records, state, None, None)
-    return Trace(records, state, torch.stack(xs[:T]), torch.stack(hs[:T]))
+    return Trace(records, state, torch.stack(xs[: T - t0]), torch.stack(hs[: T - t0]))

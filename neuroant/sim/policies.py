@@ -168,6 +168,20 @@ class LearningWalk:
 # ============================================================================================
 
 
+def map_state(state, fn):
+    """``state`` (nested NamedTuples of tensors) with ``fn`` applied to every floating-point tensor."""
+    if isinstance(state, tuple) and hasattr(state, "_fields"):
+        return type(state)(*(map_state(v, fn) for v in state))
+    return fn(state) if isinstance(state, torch.Tensor) and state.is_floating_point() else state
+
+
+def state_floats(state) -> list[torch.Tensor]:
+    """The floating-point tensors of ``state`` in a fixed order (the ones that can carry a gradient)."""
+    if isinstance(state, tuple) and hasattr(state, "_fields"):
+        return [x for v in state for x in state_floats(v)]
+    return [state] if isinstance(state, torch.Tensor) and state.is_floating_point() else []
+
+
 def _straight_through(hard: torch.Tensor, soft: torch.Tensor) -> torch.Tensor:
     """``hard``'s value with ``soft``'s gradient (exactly ``hard`` in the forward pass)."""
     return hard + (soft - soft.detach())
@@ -203,6 +217,14 @@ class FittingWalk(LearningWalk):
         self.rho_grad = self.rho.requires_grad and options.homing_ramp
         self.logit_p = torch.logit(self.p_random.clamp(1e-9, 1 - 1e-9)) if self.p_grad else None
         self.noise_sigma = rng.wrapped_normal_sigma(self.kappa.clamp_min(1e-6)) if options.noise == "wrapped_normal" else None
+        # segment checkpointing (neuroant.sim.differentiable): a list collects (t, state, MB weights)
+        # every options.segment_steps steps of the no-grad forward; None: nothing is saved
+        self.segment_log: list | None = None
+
+    def at_step(self, t: int, state: WalkState, brain) -> None:
+        """The driver's hook before step ``t``: save a segment start (detached state, MB weights)."""
+        if self.segment_log is not None and t % self.options.segment_steps == 0:
+            self.segment_log.append((t, map_state(state, lambda x: x.detach().clone()), brain.mb.w_kc2mbon.clone()))
 
     def plan(self, state: WalkState, t: int) -> Plan:
         hard = super().plan(state, t)
