@@ -8,6 +8,7 @@ config (``--fit-config``, default ``fit/configs/default.toml``).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -19,6 +20,9 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"fit TOML (fit/configs/*.toml; default {DEFAULT_FIT_CONFIG.name}); "
                         "the flags below override it")
     p.add_argument("--targets", default=None, help="targets CSV (default: the shipped Melophorus bagoti file)")
+    p.add_argument("--trajectories", default=None,
+                   help="tracked learning walks (CSV: ant, walk, t, x_m, y_m[, event]; or the package's "
+                        "trajectories.csv.gz): fit to their per-walk statistics instead of --targets")
     p.add_argument("--params", default=None,
                    help="comma-separated names: Learning-Vector constants (scale_pi, pi_slope, window_k, ...) "
                         "and per-walk D_k, kappa_k, sigma_k, p_k, rho_k (k = 1..walks, or * for all)")
@@ -38,6 +42,10 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sd-factor", type=float, default=None, help="target spread = factor x the targets' sd")
     p.add_argument("--eval-agents", type=int, default=None, help="agents of the exact-measure evaluation (0 = none)")
     p.add_argument("--eval-seed", type=int, default=None, help="population seed of the evaluation (fresh seeds)")
+    p.add_argument("--vision-gradient", choices=("none", "surrogate"), default=None,
+                   help="gradients through the eye and the MB ('surrogate'), or vision as constants ('none')")
+    p.add_argument("--segment-steps", type=int, default=None,
+                   help="checkpoint the rollout in segments of this many steps (0: keep the whole walk's graph)")
     p.add_argument("--threads", type=int, default=1, help="torch threads per process")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
@@ -54,8 +62,12 @@ def settings_from_args(args: argparse.Namespace):
     model = dict(settings.model)
     if args.grid_spacing is not None:
         model["vision"] = {**model.get("vision", {}), "grid_spacing_m": args.grid_spacing}
+    rollout = {k: v for k, v in (("vision_gradient", args.vision_gradient), ("segment_steps", args.segment_steps))
+               if v is not None}  # fmt: skip
+    if rollout:
+        settings = settings.updated(rollout=dataclasses.replace(settings.rollout, **rollout))
     settings = settings.updated(
-        targets=args.targets, params=args.params, agents=args.agents, steps=args.steps, lr=args.lr, seed=args.seed,
+        targets=args.targets, trajectories=args.trajectories, params=args.params, agents=args.agents, steps=args.steps, lr=args.lr, seed=args.seed,
         walks=args.walks, checkpoint_every=args.checkpoint_every, world=args.world, baseline=args.baseline,
         sd_factor=args.sd_factor, eval_agents=args.eval_agents, eval_seed=args.eval_seed, config_path=args.config,
         model=model,
@@ -77,6 +89,9 @@ def _cmd_fit(args: argparse.Namespace) -> int:
         print(f"loss {result.loss_start:.4g} -> {result.loss_best:.4g} (best of {len(result.history)} evaluations)")
         for n, a, b in zip(result.names, result.x_start, result.x_best):
             print(f"  {n:16s} {a:.6g} -> {b:.6g}")
+        for u in result.uncertainty or []:
+            print(f"  {u['name']:16s} {u['value']:.6g} +/- {u['se']:.3g} ({u['rel_se']:.1%})"
+                  + (f"  NOT IDENTIFIED: {u['flag']}" if u["flag"] else ""))
         if result.evaluation:
             for r in result.evaluation:
                 if r["walk"] == "all":

@@ -33,7 +33,7 @@ from neuroant.analysis.targets import load_targets
 
 # settings that must agree for --resume to continue a checkpoint
 _RESUME_KEYS = ("params", "agents", "seed", "walks", "targets", "sd_factor", "rollout", "surrogates", "model",
-                "fit_model", "config_path", "lr", "lr_final", "betas", "steps")  # fmt: skip
+                "fit_model", "config_path", "lr", "lr_final", "betas", "steps", "trajectories")  # fmt: skip
 
 
 @dataclass
@@ -49,6 +49,7 @@ class FitResult:
     history: list[dict]
     baseline: list[dict] | None = None
     evaluation: list[dict] | None = None
+    uncertainty: list[dict] | None = None
     out_dir: Path | None = None
     files: dict = field(default_factory=dict)
 
@@ -102,18 +103,19 @@ def _resume_state(path: Path, settings: FitSettings) -> dict | None:
 
 def run_fit(
     settings: FitSettings, out_dir: str | Path, eye=None, resume: bool = False, progress: bool = True,
-    group: Group | None = None,
+    group: Group | None = None, targets=None,
 ) -> FitResult:  # fmt: skip
     """Fit ``settings.params`` to the targets; write the outputs to ``out_dir`` (module docstring).
 
     ``eye`` defaults to :func:`make_eye`. ``group`` defaults to the ``torchrun`` environment (one
-    process when there is none); the process group is shut down at the end.
+    process when there is none); the process group is shut down at the end. ``targets`` (a
+    :class:`~neuroant.analysis.targets.Targets`) replaces the settings' targets file or trajectories.
     """
     own_group = group is None
     group = init_from_env() if group is None else group
     ok = False
     try:
-        result = _run(settings, Path(out_dir), eye, resume, progress, group)
+        result = _run(settings, Path(out_dir), eye, resume, progress, group, targets)
         ok = True
         return result
     finally:
@@ -121,10 +123,26 @@ def run_fit(
             shutdown(group, barrier=ok)  # a failed rank does not wait for the others
 
 
-def _run(settings: FitSettings, out: Path, eye, resume: bool, progress: bool, group: Group) -> FitResult:
+def _load_data(settings: FitSettings, out: Path, group: Group):
+    """The targets: the settings' trajectories (their statistics, written to out/) or targets file."""
+    if settings.targets and settings.trajectories:
+        raise FitSettingsError("give --targets or --trajectories, not both")
+    if not settings.trajectories:
+        return load_targets(settings.targets or None)
+    from fit.trajectories import target_rows, targets_from_tracks
+
+    targets, rows = targets_from_tracks(settings.trajectories, seed=settings.seed)
+    if group.is_main:
+        out.mkdir(parents=True, exist_ok=True)
+        write_csv(out / "field_walks.csv", rows)
+        write_csv(out / "field_targets.csv", target_rows(targets))
+    return targets
+
+
+def _run(settings: FitSettings, out: Path, eye, resume: bool, progress: bool, group: Group, targets) -> FitResult:
     base = settings.base_config()
     fit_cfg = settings.fitting_config(base)
-    targets = load_targets(settings.targets or None)
+    targets = _load_data(settings, out, group) if targets is None else targets
     names = expand_names(settings.params, settings.walks)
     params = FitParameters(names, fit_cfg)
     if eye is None:
@@ -196,6 +214,10 @@ def _run(settings: FitSettings, out: Path, eye, resume: bool, progress: bool, gr
         names=names, x_start=history[0]["values"], x_best=history[best]["values"], x_final=history[-1]["values"],
         loss_start=losses[0], loss_best=losses[best], history=history, baseline=baseline, out_dir=out,
     )  # fmt: skip
+    if settings.uncertainty:  # every rank takes part (the Jacobian is all-reduced)
+        r, J = objective.jacobian(torch.tensor(result.x_best, dtype=torch.float64))
+        result.uncertainty = report.gauss_newton(names, result.x_best, r.numpy(), J.numpy(),
+                                                 [s.kind == "positive" for s in params.specs])  # fmt: skip
     if group.is_main:  # the other ranks wait in shutdown()'s barrier (its timeout allows a long evaluation)
         _write_outputs(result, settings, params, base, eye, targets, objective.statistics, progress)
     return result
@@ -246,6 +268,8 @@ def _write_outputs(result: FitResult, settings: FitSettings, params: FitParamete
              **dict(zip(names, r["values"]))} for r in result.baseline])  # fmt: skip
         files["comparison"] = report.plot_comparison(result.history, result.baseline, settings.baseline,
                                                      out / "gradient_vs_baseline.png")  # fmt: skip
+    if result.uncertainty is not None:
+        files["uncertainty"] = write_csv(out / "uncertainty.csv", result.uncertainty)
     if settings.eval_agents > 0:
         before_cfg = base.replace(walks={"n_walks": settings.walks})
         after_cfg = fitted.replace(walks={"n_walks": settings.walks})
@@ -264,7 +288,7 @@ def _write_outputs(result: FitResult, settings: FitSettings, params: FitParamete
         "mean_wall_s_per_iteration": float(np.mean([h["wall_s"] for h in result.history[:-1]] or [math.nan])),
         "baseline": None if result.baseline is None else {
             "method": settings.baseline, "evaluations": len(result.baseline), "best": result.baseline[-1]["best"]},
-        "evaluation": result.evaluation, "settings": settings.to_dict(), "targets": str(targets.path),
+        "evaluation": result.evaluation, "uncertainty": result.uncertainty, "settings": settings.to_dict(), "targets": str(targets.path),
     }  # fmt: skip
     files["summary"] = atomic_write_json(out / "summary.json", summary)
     result.files = files

@@ -116,26 +116,49 @@ class Objective:
         self.n_evaluations = 0
 
     # ---- per-walk pieces ---------------------------------------------------------------------
-    def _local_stats(self, k: int, xy: torch.Tensor, n_steps: torch.Tensor) -> torch.Tensor:
-        """``(S, B_local)`` surrogate statistics of walk ``k`` (0-based)."""
+    def _local_stats(self, k: int, walk) -> torch.Tensor:
+        """``(S, B_local)`` surrogate statistics of walk ``k`` (0-based): max distance, area and
+        tortuosity differentiable; scans and duration (``n_scans``, ``n_steps``) discrete, so constants."""
+        xy, n_steps = walk.xy_m, walk.record.n_steps
         out = []
         for s in self.statistics:
             if s == "max_distance_m":
                 out.append(surrogates.soft_max_distance(xy, n_steps, self.surrogates.max_distance_temperature_m))
-            else:
+            elif s == "area_m2":
                 sub = measures.default_area_subsample(k + 1)
                 fn = surrogates.union_area_batch if self.surrogates.area == "union" else surrogates.hull_area_batch
                 out.append(fn(xy, n_steps, sub))
+            elif s == "tortuosity_rad":
+                out.append(surrogates.soft_tortuosity(walk.heading_rad, n_steps))
+            elif s in ("n_scans", "n_steps"):
+                out.append(getattr(walk.record, s).to(torch.float64))
+            else:
+                raise TargetsError(f"statistic {s!r} has no simulated counterpart")
         return torch.stack(out)
 
-    def walk_loss(self, k: int, sums: torch.Tensor, n: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Walk ``k``'s loss term from the population sums ``(S, 2)`` = (sum x, sum x^2) over ``n`` agents."""
+    def _sums(self, k: int, walk, grad: bool) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, int]:
+        """This rank's ``s_local (S, 2)`` (sum x, sum x^2, with graph), the all-reduced ``sums`` (a leaf),
+        the agent count and the agent-steps of walk ``k``."""
+        local = self._local_stats(k, walk)
+        s_local = torch.stack([local.sum(1), (local * local).sum(1)], dim=1)
+        count = torch.tensor([local.shape[1], int(walk.record.n_steps.sum())], dtype=torch.float64)
+        total = self.group.all_reduce_sum(torch.cat([s_local.detach().reshape(-1), count]))
+        sums = total[:-2].reshape(len(self.statistics), 2).requires_grad_(grad)
+        return s_local, sums, total[-2], int(total[-1])
+
+    def residuals(self, k: int, sums: torch.Tensor, n: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Walk ``k``'s standardised residuals ``(2 S,)`` (means, then s.d.s) and its mean and s.d."""
         m = sums[:, 0] / n
         var = (sums[:, 1] - sums[:, 0] * sums[:, 0] / n) / (n - 1)
         sd = torch.sqrt(var.clamp_min(1e-30))
         z_m = (m - self.mu[k]) / self.sigma[k]
         z_s = (sd - self.sd_factor * self.sigma[k]) / self.sigma[k]
-        return (z_m * z_m + z_s * z_s).mean() / 2.0, m.detach(), sd.detach()
+        return torch.cat([z_m, z_s]), m.detach(), sd.detach()
+
+    def walk_loss(self, k: int, sums: torch.Tensor, n: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Walk ``k``'s loss term from the population sums ``(S, 2)`` = (sum x, sum x^2) over ``n`` agents."""
+        z, m, sd = self.residuals(k, sums, n)
+        return (z * z).sum() / (2.0 * len(self.statistics)), m, sd
 
     # ---- evaluation ----------------------------------------------------------------------------
     def __call__(self, x: torch.Tensor, grad: bool = True) -> Evaluation:
@@ -150,13 +173,9 @@ class Objective:
         steps = [0]
 
         def on_walk(k, walk):
-            local = self._local_stats(k, walk.xy_m, walk.record.n_steps)
-            s_local = torch.stack([local.sum(1), (local * local).sum(1)], dim=1)  # (S, 2)
-            count = torch.tensor([local.shape[1], int(walk.record.n_steps.sum())], dtype=torch.float64)
-            total = self.group.all_reduce_sum(torch.cat([s_local.detach().reshape(-1), count]))
-            sums = total[:-2].reshape(S, 2).requires_grad_(grad)
-            steps[0] += int(total[-1])
-            loss_k, means[k], sds[k] = self.walk_loss(k, sums, total[-2])
+            s_local, sums, n, agent_steps = self._sums(k, walk, grad)
+            steps[0] += agent_steps
+            loss_k, means[k], sds[k] = self.walk_loss(k, sums, n)
             losses.append(loss_k.detach().item() / K)
             if grad:
                 (d_sums,) = torch.autograd.grad(loss_k / K, sums)
@@ -176,3 +195,30 @@ class Objective:
         if not math.isfinite(loss):
             raise FloatingPointError(f"the loss is not finite ({loss}) at {self.params.as_dict(x)}")
         return Evaluation(loss, g, means, sds, time.perf_counter() - t0, steps[0])
+
+    def jacobian(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The standardised residuals ``r (R,)`` (per walk: the S means, then the S s.d.s; the loss
+        is ``sum r^2 / R``) and their Jacobian ``J (R, P)`` w.r.t. ``x``, summed over ranks.
+
+        One rollout and ``2 S`` backward passes per walk (a checkpointed walk recomputes its
+        segments for each): the cost of a few iterations, spent once at the optimum.
+        """
+        brain = Brain(mb=MushroomBody.from_snapshot(self._mb0), lh=self._brain.lh, pi=self._brain.pi, lv=self._brain.lv)
+        x_leaf = x.detach().to(torch.float64).clone().requires_grad_(True)
+        rows, res = [], []
+
+        def on_walk(k, walk):
+            s_local, sums, n, _ = self._sums(k, walk, True)
+            z, _, _ = self.residuals(k, sums, n)
+            for j in range(z.shape[0]):
+                (d_sums,) = torch.autograd.grad(z[j], sums, retain_graph=True)
+                g = None
+                if s_local.requires_grad:
+                    (g,) = torch.autograd.grad(s_local, x_leaf, d_sums, retain_graph=True, allow_unused=True)
+                rows.append(torch.zeros_like(x_leaf) if g is None else g)
+            res.append(z.detach())
+
+        values, lv = self.params.assign(x_leaf, self.config, self.n_walks)
+        rollout(self.config, self.eye, brain, self.keys, values=values, lv_constants=lv, options=self.options,
+                on_walk=on_walk)  # fmt: skip
+        return torch.cat(res), self.group.all_reduce_sum(torch.stack(rows))

@@ -127,3 +127,39 @@ def plot_comparison(history: Sequence[dict], baseline: Sequence[dict], name: str
     fig.suptitle("thick: best so far; thin: each evaluation", fontsize=8)
     fig.tight_layout()
     return _save(fig, path)
+
+
+def gauss_newton(names: Sequence[str], x: Sequence[float], residuals, jacobian, relative: Sequence[bool],
+                 max_rel_se: float = 0.5, max_corr: float = 0.95, min_curvature: float = 1e-8) -> list[dict]:  # fmt: skip
+    """Uncertainty of the fitted values from the Gauss-Newton curvature ``H = J^T J`` of the
+    standardised residuals at the optimum (``cov = H^-1``; the loss is ``sum r^2 / R``).
+
+    ``relative[p]``: value ``p`` is positive and its s.e. is also given relative to it. A value is
+    flagged not identified when its curvature is ~0 (``H_pp < min_curvature max H``: the residuals do
+    not move with it), its relative s.e. exceeds ``max_rel_se``, or it correlates above ``max_corr``
+    with another (only their combination is pinned down). Returns one row per value.
+    """
+    J = np.asarray(jacobian, dtype=np.float64) * np.where(relative, np.asarray(x, dtype=np.float64), 1.0)[None, :]
+    H = J.T @ J
+    d = np.diag(H)
+    flat = d <= min_curvature * max(float(d.max()), 1e-300)
+    keep = np.flatnonzero(~flat)
+    cov = np.full_like(H, np.nan)
+    if keep.size:
+        cov[np.ix_(keep, keep)] = np.linalg.pinv(H[np.ix_(keep, keep)], rcond=1e-12, hermitian=True)
+    se = np.sqrt(np.clip(np.diag(cov), 0, None))
+    se[flat] = np.inf
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(se, se)
+    rows = []
+    for p, n in enumerate(names):
+        others = [(abs(corr[p, q]), names[q]) for q in range(len(names)) if q != p and np.isfinite(corr[p, q])]
+        top = max(others) if others else (0.0, "")
+        s_rel = se[p] if relative[p] else se[p] / max(abs(float(x[p])), 1e-300)
+        s_abs = se[p] * float(x[p]) if relative[p] else se[p]
+        why = ("no curvature" if flat[p] else f"s.e. {s_rel:.0%} of the value" if s_rel > max_rel_se
+               else f"correlation {top[0]:.2f} with {top[1]}" if top[0] > max_corr else "")  # fmt: skip
+        rows.append({"name": n, "value": float(x[p]), "se": float(s_abs), "rel_se": float(s_rel),
+                     "curvature": float(d[p]), "max_abs_corr": float(top[0]), "most_correlated_with": top[1],
+                     "identified": not why, "flag": why})  # fmt: skip
+    return rows

@@ -46,12 +46,14 @@ class FitSettings:
     checkpoint_every: int = 5
     sd_factor: float = 1.0
     targets: str = ""
+    trajectories: str = ""  # tracked walks (fit.trajectories): their statistics replace the targets
     world: str = "default"
     world_seed: int = 0
     eval_agents: int = 30
     eval_seed: int = 1000
     baseline: str = "none"
     baseline_sigma: float = 0.2
+    uncertainty: bool = True  # Gauss-Newton s.e.s and identifiability at the best iterate
     rollout: RolloutOptions = field(default_factory=RolloutOptions)
     surrogates: SurrogateSettings = field(default_factory=SurrogateSettings)
     model: dict = field(default_factory=dict)

@@ -206,6 +206,31 @@ def test_parameter_recovery(tmp_path):
     assert ModelConfig.from_file(result.files["config"]).walks.kappa[0] == pytest.approx(result.x_best[2])
 
 
+def test_parameter_recovery_with_vision_in_the_gradient(tmp_path):
+    """Vision in the gradient (checkpointed rollout): targets simulated at known window_k,
+    weight_v_gain (visual pathway) and scale_pi (PI), with max distance, area and tortuosity; the
+    fit starts 30% off each, recovers every value within 10% and the loss falls at least 10x."""
+    from fit.trajectories import from_statistics
+
+    settings = FitSettings.from_file(ROOT / "fit" / "configs" / "recovery_vision.toml")
+    base = settings.base_config()
+    cfg = settings.fitting_config(base)
+    params = FitParameters(settings.params, cfg)
+    truth = params.values().detach()
+    stats = ("max_distance_m", "area_m2", "tortuosity_rad")
+    targets = from_statistics(torch.zeros(2, 3), torch.ones(2, 3), stats)
+    sim = Objective(cfg, SyntheticEye(), targets, params, settings.agents, settings.seed,
+                    options=settings.rollout)(truth, grad=False)  # fmt: skip
+    targets = from_statistics(sim.mean, sim.sd, stats)
+    start = params.to_config(truth * torch.tensor([1.3, 0.7, 1.3], dtype=torch.float64), base)
+    result = run_fit(settings.updated(model=start.to_dict()), tmp_path / "fit", eye=SyntheticEye(), progress=False,
+                     group=Group(), targets=targets)  # fmt: skip
+    ratio = torch.tensor(result.x_best) / truth
+    assert bool(((ratio - 1).abs() < 0.10).all()), dict(zip(result.names, ratio.tolist()))
+    assert result.loss_start / result.loss_best >= 10, (result.loss_start, result.loss_best)
+    assert all(u["identified"] for u in result.uncertainty), result.uncertainty
+
+
 # ----------------------------------------------------------------------------- data parallel
 
 
