@@ -210,13 +210,24 @@ class Objective:
         def on_walk(k, walk):
             s_local, sums, n, _ = self._sums(k, walk, True)
             z, _, _ = self.residuals(k, sums, n)
-            for j in range(z.shape[0]):
-                (d_sums,) = torch.autograd.grad(z[j], sums, retain_graph=True)
-                g = None
-                if s_local.requires_grad:
-                    (g,) = torch.autograd.grad(s_local, x_leaf, d_sums, retain_graph=True, allow_unused=True)
-                rows.append(torch.zeros_like(x_leaf) if g is None else g)
+            d_sums = [torch.autograd.grad(z[j], sums, retain_graph=True)[0] for j in range(z.shape[0])]
             res.append(z.detach())
+            if not s_local.requires_grad:
+                rows.extend(torch.zeros_like(x_leaf) for _ in d_sums)
+            elif walk.vjp is None:
+                for d in d_sums:
+                    (g,) = torch.autograd.grad(s_local, x_leaf, d, retain_graph=True, allow_unused=True)
+                    rows.append(torch.zeros_like(x_leaf) if g is None else g)
+            else:  # checkpointed: cotangents on the positions, then one recomputation for all of them
+                outs = [walk.xy_m, walk.heading_rad]
+                cots = [[torch.zeros_like(o) if g is None else g for g, o in
+                         zip(torch.autograd.grad(s_local, outs, d, retain_graph=True, allow_unused=True), outs)]
+                        for d in d_sums]  # fmt: skip
+                for g_in in walk.vjp(cots):
+                    pairs = [(x, g) for x, g in zip(walk.inputs, g_in) if g is not None]
+                    g = torch.autograd.grad([x for x, _ in pairs], x_leaf, [g for _, g in pairs], retain_graph=True,
+                                            allow_unused=True)[0] if pairs else None  # fmt: skip
+                    rows.append(torch.zeros_like(x_leaf) if g is None else g)
 
         values, lv = self.params.assign(x_leaf, self.config, self.n_walks)
         rollout(self.config, self.eye, brain, self.keys, values=values, lv_constants=lv, options=self.options,

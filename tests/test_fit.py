@@ -154,11 +154,15 @@ def test_segment_checkpointing_leaves_the_walk_and_its_gradient_unchanged():
              "rho_2"]  # fmt: skip
     params = FitParameters(names, cfg)
     x = params.values().detach()
-    evs, recs = {}, {}
+    evs, recs, jacs = {}, {}, {}
     for S in (0, 7, 1):
         options = RolloutOptions(vision_gradient="surrogate", segment_steps=S)
         obj = Objective(cfg, SyntheticEye(), load_targets(), params, 3, seed=1, options=options, mb_dtype=torch.float64)
         evs[S] = obj(x, grad=True)
+        if S != 1:  # the Gauss-Newton Jacobian: one recomputation per walk for all its residuals
+            jacs[S] = obj.jacobian(x)
+            r, J = jacs[S]
+            assert torch.allclose(2 * J.T @ r / r.numel(), evs[S].grad, rtol=1e-10, atol=1e-14)
         brain, keys = build_population(cfg, 1, torch.arange(3), torch.float64)
         values, lv = params.assign(x.clone().requires_grad_(True), cfg, 2)
         recs[S] = rollout(cfg, SyntheticEye(), brain, keys, values=values, lv_constants=lv, options=options,
@@ -170,6 +174,7 @@ def test_segment_checkpointing_leaves_the_walk_and_its_gradient_unchanged():
         assert float((evs[S].grad - g0).abs().max()) <= 1e-10 * float(g0.abs().max()), (S, evs[S].grad - g0)
         for a, b in zip(recs[0], recs[S]):
             _same_records(a, b)
+    assert float((jacs[7][1] - jacs[0][1]).abs().max()) <= 1e-10 * float(jacs[0][1].abs().max())
     with pytest.raises(RolloutError, match="segment_steps"):
         RolloutOptions(segment_steps=-1)
 

@@ -121,6 +121,10 @@ class DiffWalk(NamedTuple):
     xy_m: torch.Tensor
     heading_rad: torch.Tensor
     record: WalkRecord
+    #: checkpointed walks: ``vjp([(g_xy, g_heading), ...]) -> [grads of inputs, ...]`` for several
+    #: cotangents at the cost of one recomputation (a Jacobian), with ``inputs`` the walk's inputs
+    vjp: Callable | None = None
+    inputs: tuple = ()
 
 
 # --------------------------------------------------------------------------------------------
@@ -227,7 +231,9 @@ def differentiable_walk(
     if options.segment_steps > 0 and torch.is_grad_enabled() and any(x.requires_grad for x in inputs):
         seg = _SegmentedWalk(walk, brain, eye, config, keys, planned, interval, values, options, lv_names)
         xy, heading = _Checkpointed.apply(seg, on_step, *inputs)
-        return DiffWalk(xy_m=xy, heading_rad=heading, record=walk_record(seg.trace, planned, brain.lv.cue_names))
+        flags = [x.requires_grad for x in inputs]
+        return DiffWalk(xy_m=xy, heading_rad=heading, record=walk_record(seg.trace, planned, brain.lv.cue_names),
+                        vjp=lambda cots: seg.vjp(inputs, flags, cots), inputs=tuple(inputs))  # fmt: skip
     policy = FittingWalk(walk, config, keys, planned, interval, values, options)
     trace = run(policy, brain, eye, on_step=on_step)
     record = walk_record(trace, planned, brain.lv.cue_names)
@@ -278,37 +284,43 @@ class _SegmentedWalk:
             trace = run(policy, self.brain, self.eye, resume=None if start is None else (t0, start), stop=t1)
         return t0, start, trace
 
-    def vjp(self, inputs: list[torch.Tensor], needs_grad, g_xy: torch.Tensor, g_heading: torch.Tensor) -> list:
-        """Gradients w.r.t. ``inputs`` (those with ``needs_grad``) of ``<g_xy, xy> + <g_heading, heading>``."""
+    def vjp(self, inputs: list[torch.Tensor], needs_grad, cotangents: list) -> list[list]:
+        """Per ``(g_xy, g_heading)`` of ``cotangents``, the gradients w.r.t. ``inputs`` (those with
+        ``needs_grad``; others None) of ``<g_xy, xy> + <g_heading, heading>``; one recomputation."""
         w_now = self.brain.mb.w_kc2mbon.clone()  # the MB as it is now (later walks may have learnt)
-        grads: list = [None] * len(inputs)
-        adjoint = None
+        R = len(cotangents)
+        grads: list[list] = [[None] * len(inputs) for _ in range(R)]
+        adjoints: list = [None] * R
         try:
             for i in reversed(range(len(self.log))):
                 with torch.enable_grad():
                     leaves = [x.detach().requires_grad_(bool(r)) for x, r in zip(inputs, needs_grad)]
                     t0, start, trace = self._recompute(i, leaves)
                     n = trace.xy_m.shape[0]
-                    outs = [trace.xy_m[1:], trace.heading_rad[1:]]
-                    cots = [g_xy[t0 + 1: t0 + n], g_heading[t0 + 1: t0 + n]]
-                    if adjoint is not None:
-                        outs += state_floats(trace.state)
-                        cots += adjoint
-                    pairs = [(o, c) for o, c in zip(outs, cots) if o.requires_grad and c is not None]
-                    wrt = [x for x in leaves if x.requires_grad]
-                    wrt_state = [] if start is None else state_floats(start)
-                    got = torch.autograd.grad([o for o, _ in pairs], wrt + wrt_state, [c for _, c in pairs],
-                                              allow_unused=True) if pairs else [None] * (len(wrt) + len(wrt_state))
-                it = iter(got[: len(wrt)])
-                for j, x in enumerate(leaves):
-                    if x.requires_grad:
-                        g = next(it)
-                        if g is not None:
-                            grads[j] = g if grads[j] is None else grads[j] + g
-                adjoint = list(got[len(wrt):])
+                    wrt = [x for x in leaves if x.requires_grad] + ([] if start is None else state_floats(start))
+                    for r, (g_xy, g_heading) in enumerate(cotangents):
+                        outs = [trace.xy_m[1:], trace.heading_rad[1:]]
+                        cots = [g_xy[t0 + 1: t0 + n], g_heading[t0 + 1: t0 + n]]
+                        if adjoints[r] is not None:
+                            outs += state_floats(trace.state)
+                            cots += adjoints[r]
+                        pairs = [(o, c) for o, c in zip(outs, cots) if o.requires_grad and c is not None]
+                        got = torch.autograd.grad([o for o, _ in pairs], wrt, [c for _, c in pairs], allow_unused=True,
+                                                  retain_graph=r + 1 < R) if pairs else [None] * len(wrt)  # fmt: skip
+                        self._accumulate(grads[r], leaves, got)
+                        adjoints[r] = list(got[sum(x.requires_grad for x in leaves):])
         finally:
             self.brain.mb.w_kc2mbon.copy_(w_now)
         return grads
+
+    @staticmethod
+    def _accumulate(grads: list, leaves: list, got) -> None:
+        it = iter(got)
+        for j, x in enumerate(leaves):
+            if x.requires_grad:
+                g = next(it)
+                if g is not None:
+                    grads[j] = g if grads[j] is None else grads[j] + g
 
 
 class _Checkpointed(torch.autograd.Function):
@@ -325,7 +337,7 @@ class _Checkpointed(torch.autograd.Function):
     def backward(ctx, g_xy, g_heading):
         g_xy = torch.zeros_like(ctx.seg.trace.xy_m) if g_xy is None else g_xy
         g_heading = torch.zeros_like(ctx.seg.trace.heading_rad) if g_heading is None else g_heading
-        return (None, None, *ctx.seg.vjp(list(ctx.saved_tensors), ctx.needs_input_grad[2:], g_xy, g_heading))
+        return (None, None, *ctx.seg.vjp(list(ctx.saved_tensors), ctx.needs_input_grad[2:], [(g_xy, g_heading)])[0])
 
 
 # --------------------------------------------------------------------------------------------
