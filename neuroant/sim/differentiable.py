@@ -229,6 +229,11 @@ def differentiable_walk(
                 and getattr(brain.lv, n).requires_grad]  # fmt: skip
     inputs = list(values) + [getattr(brain.lv, n) for n in lv_names]
     if options.segment_steps > 0 and torch.is_grad_enabled() and any(x.requires_grad for x in inputs):
+        ids = {id(x) for x in inputs}
+        stray = [n for m in (brain.lh, brain.pi, brain.lv) for n, p in m.named_parameters()
+                 if p.requires_grad and id(p) not in ids]  # fmt: skip
+        if stray:  # the checkpointed node passes gradients to its inputs only
+            raise RolloutError(f"segment_steps > 0 fits values and LV constants only, not the parameter(s) {stray}")
         seg = _SegmentedWalk(walk, brain, eye, config, keys, planned, interval, values, options, lv_names)
         xy, heading = _Checkpointed.apply(seg, on_step, *inputs)
         flags = [x.requires_grad for x in inputs]
