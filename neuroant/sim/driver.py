@@ -15,9 +15,8 @@ their autograd graph (fitting).
 
 Segments (checkpointed fitting, :mod:`neuroant.sim.differentiable`): ``resume=(t0, state)`` starts
 the loop at step ``t0`` from a saved state and ``stop`` ends it before step ``stop``, so a
-segment of a walk is recomputed by this same loop; a policy's optional ``at_step(t, state)`` is
-called as ``at_step(t, state, brain)`` before each step (where the fitting policy saves its
-segment starts).
+segment of a walk is recomputed by this same loop; a policy's optional ``at_step(t, state, brain)``
+is called before each step (where the fitting policy saves its segment starts).
 """
 
 from __future__ import annotations
