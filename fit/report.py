@@ -130,19 +130,19 @@ def plot_comparison(history: Sequence[dict], baseline: Sequence[dict], name: str
 
 
 def gauss_newton(names: Sequence[str], x: Sequence[float], residuals, jacobian, relative: Sequence[bool],
-                 max_rel_se: float = 0.5, max_corr: float = 0.95, min_curvature: float = 1e-8) -> list[dict]:  # fmt: skip
+                 max_rel_se: float = 0.5, max_corr: float = 0.95, min_curvature: float = 1e-6) -> list[dict]:  # fmt: skip
     """Uncertainty of the fitted values from the Gauss-Newton curvature ``H = J^T J`` of the
     standardised residuals at the optimum (``cov = H^-1``; the loss is ``sum r^2 / R``).
 
     ``relative[p]``: value ``p`` is positive and its s.e. is also given relative to it. A value is
-    flagged not identified when its curvature is ~0 (``H_pp < min_curvature max H``: the residuals do
-    not move with it), its relative s.e. exceeds ``max_rel_se``, or it correlates above ``max_corr``
+    flagged not identified when its curvature is ~0 (``H_pp < min_curvature``, absolute, in residual
+    units per relative change squared: doubling the value moves the residuals by < 1e-3 s.d.), its relative s.e. exceeds ``max_rel_se``, or it correlates above ``max_corr``
     with another (only their combination is pinned down). Returns one row per value.
     """
     J = np.asarray(jacobian, dtype=np.float64) * np.where(relative, np.asarray(x, dtype=np.float64), 1.0)[None, :]
     H = J.T @ J
     d = np.diag(H)
-    flat = d <= min_curvature * max(float(d.max()), 1e-300)
+    flat = d <= min_curvature  # absolute: the surrogate gradients of some values can dwarf the others
     keep = np.flatnonzero(~flat)
     cov = np.full_like(H, np.nan)
     if keep.size:
