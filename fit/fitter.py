@@ -40,11 +40,11 @@ from neuroant.experiments.runner import ResumeError, sha256_file, world_identity
 # run's before/after table must be the one an uninterrupted run would write)
 _RESUME_KEYS = ("params", "agents", "seed", "walks", "targets", "sd_factor", "rollout", "surrogates", "model",
                 "fit_model", "config_path", "lr", "lr_final", "betas", "steps", "world", "world_seed",
-                "eval_agents", "eval_seed")  # fmt: skip
+                "eval_agents", "eval_seed", "trajectories")  # fmt: skip
 #: What a fit writes in ``out_dir`` (what ``--overwrite`` may delete; see neuroant.experiments.outputs).
 LAYOUT = ("checkpoint.pt", "checkpoint.pt.tmp*", "baseline_*.pt", "fitted_config.toml", "history.csv",
           "loss_curve.png", "summary.json", "baseline.csv", "gradient_vs_baseline.png", "before_after.csv",
-          "before_after.md")  # fmt: skip
+          "before_after.md", "field_walks.csv", "field_targets.csv", "uncertainty.csv")  # fmt: skip
 
 
 @dataclass
@@ -60,6 +60,7 @@ class FitResult:
     history: list[dict]
     baseline: list[dict] | None = None
     evaluation: list[dict] | None = None
+    uncertainty: list[dict] | None = None
     out_dir: Path | None = None
     files: dict = field(default_factory=dict)
 
@@ -125,18 +126,19 @@ def _resume_state(path: Path, settings: FitSettings, inputs: dict) -> dict | Non
 
 def run_fit(
     settings: FitSettings, out_dir: str | Path, eye=None, resume: bool = False, progress: bool = True,
-    group: Group | None = None, overwrite: bool = False,
+    group: Group | None = None, overwrite: bool = False, targets=None,
 ) -> FitResult:  # fmt: skip
     """Fit ``settings.params`` to the targets; write the outputs to ``out_dir`` (module docstring).
 
     ``eye`` defaults to :func:`make_eye`. ``group`` defaults to the ``torchrun`` environment (one
-    process when there is none); the process group is shut down at the end.
+    process when there is none); the process group is shut down at the end. ``targets`` (a
+    :class:`~neuroant.analysis.targets.Targets`) replaces the settings' targets file or trajectories.
     """
     own_group = group is None
     group = init_from_env() if group is None else group
     ok = False
     try:
-        result = _run(settings, Path(out_dir), eye, resume, progress, group, overwrite)
+        result = _run(settings, Path(out_dir), eye, resume, progress, group, overwrite, targets)
         ok = True
         return result
     except KeyboardInterrupt as e:  # outside the iterations (start-up, baseline, evaluation)
@@ -150,12 +152,25 @@ def run_fit(
             shutdown(group, barrier=ok)  # a failed rank does not wait for the others
 
 
+def _load_data(settings: FitSettings):
+    """The targets, from the settings' trajectories (with their per-walk rows) or targets file."""
+    if settings.targets and settings.trajectories:
+        raise FitSettingsError("give --targets or --trajectories, not both")
+    if not settings.trajectories:
+        return load_targets(settings.targets or None), None
+    from fit.trajectories import targets_from_tracks
+
+    return targets_from_tracks(settings.trajectories, seed=settings.seed)
+
+
 def _run(settings: FitSettings, out: Path, eye, resume: bool, progress: bool, group: Group,
-         overwrite: bool = False) -> FitResult:  # fmt: skip
+         overwrite: bool = False, targets=None) -> FitResult:  # fmt: skip
     existed = check_out_dir(out, resume, overwrite, LAYOUT) if group.is_main else False  # before any computing
     base = settings.base_config()
     fit_cfg = settings.fitting_config(base)
-    targets = load_targets(settings.targets or None)
+    field_rows = None
+    if targets is None:
+        targets, field_rows = _load_data(settings)
     names = expand_names(settings.params, settings.walks)
     params = FitParameters(names, fit_cfg)
     if eye is None:
@@ -166,6 +181,11 @@ def _run(settings: FitSettings, out: Path, eye, resume: bool, progress: bool, gr
         if overwrite and existed:
             clear_outputs(out, LAYOUT)
         out.mkdir(parents=True, exist_ok=True)
+        if field_rows is not None:  # the field data's own measures, beside the fit made to them
+            from fit.trajectories import target_rows
+
+            write_csv(out / "field_walks.csv", field_rows)
+            write_csv(out / "field_targets.csv", target_rows(targets))
     group.barrier()
     inputs = fit_inputs(settings, targets.path)
     ckpt = out / "checkpoint.pt"
@@ -238,6 +258,10 @@ def _run(settings: FitSettings, out: Path, eye, resume: bool, progress: bool, gr
         names=names, x_start=history[0]["values"], x_best=history[best]["values"], x_final=history[-1]["values"],
         loss_start=losses[0], loss_best=losses[best], history=history, baseline=baseline, out_dir=out,
     )  # fmt: skip
+    if settings.uncertainty:  # every rank takes part (the Jacobian is all-reduced)
+        r, J = objective.jacobian(torch.tensor(result.x_best, dtype=torch.float64))
+        result.uncertainty = report.gauss_newton(names, result.x_best, r.numpy(), J.numpy(),
+                                                 [s.kind == "positive" for s in params.specs])  # fmt: skip
     if group.is_main:  # the other ranks wait in shutdown()'s barrier (its timeout allows a long evaluation)
         _write_outputs(result, settings, params, base, eye, targets, objective.statistics, progress)
     return result
@@ -288,6 +312,8 @@ def _write_outputs(result: FitResult, settings: FitSettings, params: FitParamete
              **dict(zip(names, r["values"]))} for r in result.baseline])  # fmt: skip
         files["comparison"] = report.plot_comparison(result.history, result.baseline, settings.baseline,
                                                      out / "gradient_vs_baseline.png")  # fmt: skip
+    if result.uncertainty is not None:
+        files["uncertainty"] = write_csv(out / "uncertainty.csv", result.uncertainty)
     if settings.eval_agents > 0:
         before_cfg = base.replace(walks={"n_walks": settings.walks})
         after_cfg = fitted.replace(walks={"n_walks": settings.walks})
@@ -306,7 +332,7 @@ def _write_outputs(result: FitResult, settings: FitSettings, params: FitParamete
         "mean_wall_s_per_iteration": float(np.mean([h["wall_s"] for h in result.history[:-1]] or [math.nan])),
         "baseline": None if result.baseline is None else {
             "method": settings.baseline, "evaluations": len(result.baseline), "best": result.baseline[-1]["best"]},
-        "evaluation": result.evaluation, "settings": settings.to_dict(), "targets": str(targets.path),
+        "evaluation": result.evaluation, "uncertainty": result.uncertainty, "settings": settings.to_dict(), "targets": str(targets.path),
     }  # fmt: skip
     files["summary"] = atomic_write_json(out / "summary.json", summary)
     result.files = files

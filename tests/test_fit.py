@@ -141,6 +141,44 @@ def test_gradient_matches_finite_differences():
         assert float(ev.grad[i]) == pytest.approx(fd, rel=1e-4, abs=1e-10), names[i]
 
 
+def test_segment_checkpointing_leaves_the_walk_and_its_gradient_unchanged():
+    """Vision in the gradient, float64 MB: the loss gradient with the walk recomputed in segments
+    (7 steps, not aligned with the pirouettes: a segment starts mid-interval; 1 step) equals the
+    unsegmented one to 1e-10, through two walks (the MB learnt in walk 1 carries over), PI, odour,
+    vision and the window; the records are bit for bit the same."""
+    cfg = ModelConfig.from_dict(_model(
+        mushroom_body={"surrogate_temperature": 0.01, "familiarity_scale": 2.0},
+        learning_vector={"smooth_temperature": 0.05, "weight_v_gain": 0.5},
+    ))  # fmt: skip
+    names = ["D_1", "D_2", "kappa_1", "window_k", "weight_v_gain", "scale_v", "scale_pi", "window_init_mean", "p_1",
+             "rho_2"]  # fmt: skip
+    params = FitParameters(names, cfg)
+    x = params.values().detach()
+    evs, recs, jacs = {}, {}, {}
+    for S in (0, 7, 1):
+        options = RolloutOptions(vision_gradient="surrogate", segment_steps=S)
+        obj = Objective(cfg, SyntheticEye(), load_targets(), params, 3, seed=1, options=options, mb_dtype=torch.float64)
+        evs[S] = obj(x, grad=True)
+        if S != 1:  # the Gauss-Newton Jacobian: one recomputation per walk for all its residuals
+            jacs[S] = obj.jacobian(x)
+            r, J = jacs[S]
+            assert torch.allclose(2 * J.T @ r / r.numel(), evs[S].grad, rtol=1e-10, atol=1e-14)
+        brain, keys = build_population(cfg, 1, torch.arange(3), torch.float64)
+        values, lv = params.assign(x.clone().requires_grad_(True), cfg, 2)
+        recs[S] = rollout(cfg, SyntheticEye(), brain, keys, values=values, lv_constants=lv, options=options,
+                          on_walk=lambda k, w: w.xy_m.sum().backward())  # fmt: skip
+    g0 = evs[0].grad
+    assert int((g0 != 0).sum()) >= 8, dict(zip(names, g0.tolist()))
+    for S in (7, 1):
+        assert evs[S].loss == evs[0].loss
+        assert float((evs[S].grad - g0).abs().max()) <= 1e-10 * float(g0.abs().max()), (S, evs[S].grad - g0)
+        for a, b in zip(recs[0], recs[S]):
+            _same_records(a, b)
+    assert float((jacs[7][1] - jacs[0][1]).abs().max()) <= 1e-10 * float(jacs[0][1].abs().max())
+    with pytest.raises(RolloutError, match="segment_steps"):
+        RolloutOptions(segment_steps=-1)
+
+
 # ----------------------------------------------------------------------------- parameter recovery
 
 
@@ -171,6 +209,32 @@ def test_parameter_recovery(tmp_path):
     assert bool(((ratio - 1).abs() < 0.10).all()), dict(zip(result.names, ratio.tolist()))
     assert result.loss_start / result.loss_best >= 10, (result.loss_start, result.loss_best)
     assert ModelConfig.from_file(result.files["config"]).walks.kappa[0] == pytest.approx(result.x_best[2])
+
+
+def test_parameter_recovery_with_vision_in_the_gradient(tmp_path):
+    """Vision in the gradient (checkpointed rollout): targets simulated at known window_k,
+    weight_v_gain (visual pathway) and scale_pi (PI), with max distance, area and tortuosity; the
+    fit starts 30% off each, recovers every value within 10% and the loss falls at least 10x."""
+    from fit.trajectories import from_statistics
+
+    settings = FitSettings.from_file(ROOT / "fit" / "configs" / "recovery_vision.toml")
+    base = settings.base_config()
+    cfg = settings.fitting_config(base)
+    params = FitParameters(settings.params, cfg)
+    truth = params.values().detach()
+    stats = ("max_distance_m", "area_m2", "tortuosity_rad")
+    targets = from_statistics(torch.zeros(2, 3), torch.ones(2, 3), stats)
+    sim = Objective(cfg, SyntheticEye(), targets, params, settings.agents, settings.seed,
+                    options=settings.rollout)(truth, grad=False)  # fmt: skip
+    targets = from_statistics(sim.mean, sim.sd, stats)
+    start = params.to_config(truth * torch.tensor([1.3, 0.7, 1.3], dtype=torch.float64), base)
+    result = run_fit(settings.updated(model=start.to_dict()), tmp_path / "fit", eye=SyntheticEye(), progress=False,
+                     group=Group(), targets=targets)  # fmt: skip
+    ratio = torch.tensor(result.x_best) / truth
+    assert bool(((ratio - 1).abs() < 0.10).all()), dict(zip(result.names, ratio.tolist()))
+    assert result.loss_start / result.loss_best >= 10, (result.loss_start, result.loss_best)
+    se = {u["name"]: u["rel_se"] for u in result.uncertainty}  # Gauss-Newton, reported (measured: scale_pi weakest)
+    assert set(se) == set(result.names) and all(math.isfinite(v) and v > 0 for v in se.values()), se
 
 
 # ----------------------------------------------------------------------------- data parallel
