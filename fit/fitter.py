@@ -101,8 +101,10 @@ def _load_plain(path: Path) -> dict:
 
 
 def fit_inputs(settings: FitSettings, targets_path: str | Path) -> dict:
-    """What the settings name by path, by content: the targets, ``--config`` and world files, and the version."""
-    return {"targets_sha256": sha256_file(targets_path),
+    """What the settings name by path, by content: the targets (or trajectories), ``--config`` and world
+    files, and the version. Targets made in memory (simulated, a test's) have no file to hash."""
+    source = settings.trajectories or targets_path
+    return {"targets_sha256": sha256_file(source) if Path(source).is_file() else None,
             "config_file_sha256": sha256_file(settings.config_path) if settings.config_path else None,
             "world_sha256": world_identity(settings.world or "default")["sha256"], "version": __version__}
 

@@ -98,7 +98,7 @@ def sense(brain, eye, state: WalkState, plan: Plan, senses: Senses, sigma_m: tor
     xy, heading = state.xy_m, state.heading_rad
     B, dt = xy.shape[0], xy.dtype
     mb = brain.mb
-    mb_dt, n_vpn = mb.w_kc2mbon.dtype, mb.config.n_vpn
+    mb_dt = mb.w_kc2mbon.dtype
     grad = senses.vision_gradient and torch.is_grad_enabled()
     idx, li = plan.active.nonzero()[:, 0], plan.probe.nonzero()[:, 0]
     ang, offsets = probe_offsets(senses, heading[li], dt)
