@@ -165,6 +165,19 @@ def _load_data(settings: FitSettings):
     return targets_from_tracks(settings.trajectories, seed=settings.seed)
 
 
+def _prepare_out(out: Path, clear: bool, field_rows, targets) -> None:
+    """Clear a previous run's files (``--overwrite``), create ``out``, and write the field data's own
+    measures there (``--trajectories``), beside the fit made to them."""
+    if clear:
+        clear_outputs(out, LAYOUT)
+    out.mkdir(parents=True, exist_ok=True)
+    if field_rows is not None:
+        from fit.trajectories import target_rows
+
+        write_csv(out / "field_walks.csv", field_rows)
+        write_csv(out / "field_targets.csv", target_rows(targets))
+
+
 def _run(settings: FitSettings, out: Path, eye, resume: bool, progress: bool, group: Group,
          overwrite: bool = False, targets=None) -> FitResult:  # fmt: skip
     existed = check_out_dir(out, resume, overwrite, LAYOUT) if group.is_main else False  # before any computing
@@ -180,14 +193,7 @@ def _run(settings: FitSettings, out: Path, eye, resume: bool, progress: bool, gr
     objective = Objective(fit_cfg, eye, targets, params, settings.agents, settings.seed, group, settings.rollout,
                           settings.surrogates, settings.sd_factor)  # fmt: skip
     if group.is_main:  # every input checked: only now delete (--overwrite) and create
-        if overwrite and existed:
-            clear_outputs(out, LAYOUT)
-        out.mkdir(parents=True, exist_ok=True)
-        if field_rows is not None:  # the field data's own measures, beside the fit made to them
-            from fit.trajectories import target_rows
-
-            write_csv(out / "field_walks.csv", field_rows)
-            write_csv(out / "field_targets.csv", target_rows(targets))
+        _prepare_out(out, overwrite and existed, field_rows, targets)
     group.barrier()
     inputs = fit_inputs(settings, targets.path)
     ckpt = out / "checkpoint.pt"
