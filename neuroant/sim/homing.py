@@ -122,8 +122,7 @@ class HomingPolicy:
         xy = self.release_xy_m.repeat(B // self.release_xy_m.shape[0], 1).to(self.dt)
         heading = wrap_angle(2 * math.pi * self.draws.uniform("release", 0)[:, 0])
         pi = brain.pi.init_state(B, dtype=self.dt)  # no useful home vector after displacement
-        zeros, false = torch.zeros(B, dtype=torch.int64), torch.zeros(B, dtype=torch.bool)
-        return WalkState(xy, heading, pi, brain.lv.init_state(B), false, false.clone(), zeros, zeros.clone())
+        return WalkState.start(xy, heading, pi, brain.lv.init_state(B))
 
     def plan(self, state: WalkState, t: int) -> Plan:
         active = ~state.done

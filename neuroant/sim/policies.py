@@ -117,9 +117,7 @@ class LearningWalk:
         heading = torch.floor(u0 * n_dirs) * math.radians(wc.start_heading_step_deg)
         xy = wc.start_offset_m * unit(heading)
         pi = brain.pi.init_state(B, dtype=self.dt)._replace(home_xy_m=-xy.clone())  # it knows it left the nest
-        zeros = torch.zeros(B, dtype=torch.int64)
-        false = torch.zeros(B, dtype=torch.bool)
-        return WalkState(xy, heading, pi, brain.lv.init_state(B), false, false.clone(), zeros, zeros.clone())
+        return WalkState.start(xy, heading, pi, brain.lv.init_state(B))
 
     def _homing_phase(self, t: int) -> torch.Tensor:
         return (self.planned - t).to(self.dt) < self.rho.detach() * self.planned_f

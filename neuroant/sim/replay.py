@@ -74,9 +74,7 @@ class ReplayPolicy(LearningWalk):
     def start(self, brain) -> WalkState:
         r, B = self.record, self.record.xy_m.shape[1]
         pi = brain.pi.init_state(B, dtype=self.dt)._replace(home_xy_m=r.pi_xy_m[0].clone())
-        zeros, false = torch.zeros(B, dtype=torch.int64), torch.zeros(B, dtype=torch.bool)
-        return WalkState(r.xy_m[0].clone(), r.heading_rad[0].clone(), pi, brain.lv.init_state(B), false,
-                         false.clone(), zeros, zeros.clone())  # fmt: skip
+        return WalkState.start(r.xy_m[0].clone(), r.heading_rad[0].clone(), pi, brain.lv.init_state(B))
 
     def plan(self, state: WalkState, t: int) -> Plan:
         kind = self.record.step_kind[t + 1]

@@ -37,6 +37,13 @@ class WalkState(NamedTuple):
     n_steps: torch.Tensor
     n_scans: torch.Tensor
 
+    @classmethod
+    def start(cls, xy_m: torch.Tensor, heading_rad: torch.Tensor, pi: PIState, lv: LVState) -> "WalkState":
+        """Agents at ``xy_m`` facing ``heading_rad``, none done, no steps or scans taken yet."""
+        B = xy_m.shape[0]
+        false, zeros = torch.zeros(B, dtype=torch.bool), torch.zeros(B, dtype=torch.int64)
+        return cls(xy_m, heading_rad, pi, lv, false, false.clone(), zeros, zeros.clone())
+
 
 class Plan(NamedTuple):
     """What each agent does this step, decided from the schedule and the dice (or a record),
