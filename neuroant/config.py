@@ -198,6 +198,9 @@ class WalkConfig:
         return float(values[min(k, len(values) - 1)])
 
 
+COMPASSES = ("rotational", "probe", "temporal")
+
+
 @dataclass
 class HomingConfig:
     """The homing test (spec section 7). Choices are ours; see the docs for the reasons."""
@@ -219,9 +222,23 @@ class HomingConfig:
     mbon_noise_sd: float = _f(0.0, "s.d. of Gaussian noise on each probe's r_mbon while homing (MBON rate noise, r_mbon units)", min=0.0)
     probe_distances_m: list = _f(
         [1.0, 2.0, 4.0],
-        "visual probe distances while homing; theta_V minimises each direction's signal summed over them "
-        "(the walks' single 0.1 m probe loses the learned gradient in view-to-view KC variation at the test's 1-8 m scale)",
+        "probe compass: visual probe distances while homing; theta_V minimises each direction's signal summed "
+        "over them (the walks' single 0.1 m probe loses the learned gradient in view-to-view KC variation at 1-8 m)",
     )
+    visual_compass: str = _f("rotational", "theta_V while homing: 'rotational' (scan headings against nest-facing snapshots), "
+                             "'probe' (lowest-novelty probe) or 'temporal' (MBON change per step)", choices=COMPASSES)
+    compass_view: list = _f([36, 10], "rotational compass: the snapshot's width and height, pixels (the authors' 36 x 10)")
+    compass_interpolation: str = _f("area", "rotational compass: cv2.resize interpolation, 'area' or 'linear'", choices=("area", "linear"))
+    compass_memory: str = _f("snapshots", "rotational compass: 'snapshots' (every view kept; smallest image difference) or "
+                             "'mushroom_body' (the authors' KC memory)", choices=("snapshots", "mushroom_body"))
+    compass_n_kc: int = _f(40000, "rotational compass: KCs of the snapshot memory (the authors' 40,000)", min=1)
+    compass_eta: float = _f(0.015, "rotational compass: the snapshot memory's learning rate (the authors' 0.015)", min=0.0)
+    compass_kc_threshold: float = _f(0.04, "rotational compass: KC threshold (the authors' 0.04)", min=0.0)
+    compass_signal: str = _f("normalised", "rotational compass: minimise 'normalised' (r_mbon per firing KC) or 'novelty' (r_mbon)",
+                             choices=("normalised", "novelty"))
+    compass_scan_deg: float = _f(15.0, "rotational compass: scanned headings every this many degrees", min=0.0, min_exclusive=True)
+    temporal_gain: float = _f(0.1, "temporal compass: 45-deg TB1 shifts per unit rise of r_mbon", min=0.0)
+    initial_heading_m: float = _f(0.3, "initial heading: the direction of travel after this much path", min=0.0, min_exclusive=True)
 
 
 @dataclass

@@ -27,7 +27,7 @@ from neuroant.sim.walks import run_learning_walks
 
 TINY = {
     "walks": {"n_walks": 2, "first_planned_steps": 16, "first_scan_interval": 5},
-    "homing": {"distances_m": [0.5, 1.0], "directions_deg": [0, 180], "max_steps": 20},
+    "homing": {"distances_m": [0.5, 1.0], "directions_deg": [0, 180], "max_steps": 20, "visual_compass": "probe"},
 }
 
 

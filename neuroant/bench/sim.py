@@ -53,7 +53,8 @@ def main(argv: list[str] | None = None) -> int:
             continue
         heye = WorldView(world, cfg.vision.eye_height_m, cfg.homing.grid_spacing_m)
         t0 = time.perf_counter()
-        h = homing_test([MushroomBody.from_snapshot(s) for s in res.mb_snapshots], heye, cfg, res.keys)
+        h = homing_test([MushroomBody.from_snapshot(s) for s in res.mb_snapshots], heye, cfg, res.keys,
+                        walk_records=res.records)
         dt = time.perf_counter() - t0
         hom_t.append(dt)
         hom_v.append(heye.n_views / dt)

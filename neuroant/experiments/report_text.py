@@ -104,8 +104,18 @@ def homing_text(hc, reach_note: str) -> str:
             f"releases at {', '.join(_fmt(float(d)) for d in hc.distances_m)} m × {len(hc.directions_deg)} directions "
             f"({', '.join(_fmt(float(d)) for d in hc.directions_deg)} deg); steps of {hc.step_m:g} m, at most "
             f"{hc.max_steps} ({hc.max_steps * hc.step_m:g} m of path){reach_note}; success = within "
-            f"{hc.success_radius_m:g} m of the nest; visual compass: {hc.visual_signal} over probes at "
-            f"{', '.join(f'{d:g}' for d in hc.probe_distances_m)} m; near = up to {hc.near_max_m:g} m.")
+            f"{hc.success_radius_m:g} m of the nest; visual compass: {compass_name(hc)}; near = up to {hc.near_max_m:g} m.")
+
+
+def compass_name(hc) -> str:
+    """The visual compass of a homing config, in a few words."""
+    if hc.visual_compass == "rotational":
+        w, h = hc.compass_view
+        return (f"rotational, {w} × {h} nest-facing snapshots ({hc.compass_memory.replace('_', ' ')}), "
+                f"headings every {hc.compass_scan_deg:g}°")
+    if hc.visual_compass == "temporal":
+        return f"temporal (MBON change per step, gain {hc.temporal_gain:g})"
+    return f"probe, {hc.visual_signal} over probes at {', '.join(f'{d:g}' for d in hc.probe_distances_m)} m"
 
 
 def methods_paragraph(p, n_agents: int, world: str, own: dict[str, Any], control: str | None) -> str:
@@ -207,3 +217,39 @@ def test_rows(tests: list[dict], names: tuple[str, str], first: dict | None = No
                     "effect": t["effect"], "effect_size": t["effect_size"]})
         out.append(row)
     return out
+
+
+COMPASS_TEXT = {
+    "rotational": (
+        "**Which way is home: a rotational compass from nest-facing snapshots.** During each pirouette of "
+        "its learning walks the agent turns to face the nest, as its path integrator points it, and keeps a "
+        "coarse 36 × 10 picture of the skyline (10° pixels: how much of each is ground or object, not sky). "
+        "Released somewhere else, with no useful path integration, it turns on the spot, compares what it "
+        "sees in each of 24 directions (every 15°) with the pictures it keeps, and sets off in the direction "
+        "whose view is closest to any of them, then looks again after every step (Baddeley et al. 2012; "
+        "Wystrach et al. 2013; the 'perfect memory' of nest-facing views). Near the nest the odour takes over. "
+        "A naive agent keeps no pictures, so vision gives it no direction. The Zernike mushroom body still sets "
+        "how much vision is trusted (its familiarity, the spec's weight rule); only the direction comes from the "
+        "snapshots. Why not the spec's probe rule: the Zernike amplitudes change too little over metres to point "
+        "home (issue 4), and why not the authors' 40,000-KC mushroom body of these views: with single-input KCs it "
+        "sums all pictures into one weight per pixel, so every heading looks about equally familiar "
+        "(`neuroant.brain.nest_memory`; `homing.compass_memory = \"mushroom_body\"` runs it)."
+    ),
+    "probe": ("**Which way is home: the probe compass.** The Zernike mushroom body reads views at probe points "
+              "around the agent and vision points to the least novel one (the spec's rule, at 1, 2 and 4 m)."),
+    "temporal": ("**Which way is home: the temporal compass** (Sun et al. 2020, a control). The agent compares the "
+                 "novelty of each new view with the last; a rise turns it by up to 135° through the central complex."),
+}
+
+
+def heading_rows(table: dict, labels, distances=("1", "2", "4", "8")) -> list[dict]:
+    """The report's initial-heading table: one row per stage, ``R (p)`` per release distance."""
+    rows = []
+    for s, by_d in table.items():
+        row = {"stage": labels[int(s) - 1]}
+        for d in distances:
+            if d in by_d:
+                v = by_d[d]
+                row[f"{d} m: R (V-test p)"] = f"{v['mean_vector_length']:.2f} ({v['p']:.2g})"
+        rows.append(row)
+    return rows

@@ -182,7 +182,8 @@ def _stage_homing(setup: Setup, p: Preset) -> dict:
     r, cfg = setup.runner, p.model
     walks = r.load(f"walks-{p.name}")
     eye = r.eye(r.world_for(p.experiment), cfg, spacing_m=cfg.homing.grid_spacing_m)
-    return homing_test(_mbs(walks), eye, cfg, walks["keys"], progress=setup.progress).to_dict()
+    return homing_test(_mbs(walks), eye, cfg, walks["keys"], progress=setup.progress,
+                       walk_records=_records(walks)).to_dict()
 
 
 def _stage_heatmaps(setup: Setup, p: Preset) -> dict:

@@ -21,6 +21,7 @@ from neuroant.analysis.statistics import (
 from neuroant.analysis.targets import load_targets
 from neuroant.experiments.against_paper import audit_metrics
 from neuroant.experiments.reproduce import WALK_LABELS, Preset, Setup, _records
+from neuroant.analysis.circular import initial_heading_table
 from neuroant.sim.homing import HomingResult
 
 HOMING_COLUMNS = ("preset", "agent", "stage", "release", "release_x_m", "release_y_m", "release_dist_m", "success",
@@ -145,6 +146,9 @@ def _homing(p: Preset, h: HomingResult) -> tuple[dict, list[dict]]:
         "success_summary": {band: [describe(getattr(table, band)[:, s]) for s in range(len(labels))] for band in bands},
         "bands": homing_bands(p.model.homing),
         "reach_m": p.model.homing.max_steps * p.model.homing.step_m,
+        "compass": p.model.homing.visual_compass,
+        "initial_heading": initial_heading_table(h.xy_m.numpy().astype(np.float64), h.release_dist_m.numpy(),
+                                                 p.model.homing.initial_heading_m, p.model.homing.step_m),
     }
     rows = []
     A, S, R = h.success.shape

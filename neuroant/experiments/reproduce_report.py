@@ -7,11 +7,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from neuroant import __version__
 from neuroant.analysis import figures as fig
 from neuroant.analysis import measures as ms
+from neuroant.analysis.circular import initial_headings
 from neuroant.analysis.report import Markdown
 from neuroant.analysis.targets import load_targets
 from neuroant.experiments import report_text as rt
@@ -82,6 +84,9 @@ def _walk_figures(setup: Setup, p: Preset, rows: list[dict], out: Path, add, tar
             homing_table(h, hc.near_max_m), out / f"{k}_homing_success.png", stage_labels=list(WALK_LABELS[:S]),
             band_labels={b: v["label"] for b, v in bands.items()},
             unavailable={b: gone for b, v in bands.items() if v["distances_m"] and not v["reachable"]}))
+        rel = initial_headings(h.xy_m.numpy().astype(np.float64), hc.initial_heading_m, hc.step_m)
+        add(f"{k}_initial_headings", fig.plot_initial_headings(rel, h.release_dist_m.numpy(), out / f"{k}_initial_headings.png",
+                                                               stage_labels=labels, path_m=hc.initial_heading_m))
         for s in (0, S - 1):
             add(f"{k}_homing_traj_s{s + 1}", fig.plot_homing_trajectories(
                 _homing_record(h, agent=0, stage=s), out / f"{k}_homing_agent0_after_lw{s + 1}.png",
@@ -134,6 +139,7 @@ def _homing_section(md: Markdown, setup: Setup, name: str, pm: dict, figs: dict[
     md.paragraph(rt.homing_text(hc, f"; releases beyond {hm['reach_m']:g} m ({', '.join(f'{d:g}' for d in far_off)} m) "
                                     f"cannot reach the nest: {gone}" if far_off else "")
                  + " Reasons for these choices: `neuroant.sim.homing`.")
+    md.paragraph(rt.COMPASS_TEXT[hc.visual_compass])
     rows = []
     for s in range(len(hm["success_mean"]["all"])):
         for b in ("near", "far", "all"):
@@ -152,7 +158,12 @@ def _homing_section(md: Markdown, setup: Setup, name: str, pm: dict, figs: dict[
     md.paragraph("Paired comparisons of success between stages (all releases; p_holm: Holm over the pairs, stars from it):")
     md.table(hm["stats"]["all"], columns=["pair", "n", "test", "statistic", "p", "p_holm", "stars", "effect",
                                           "effect_size", "note"])
-    for key in (f"{k}_success_by_stage", f"{k}_success_grid", *sorted(f for f in figs if f.startswith(f"{k}_homing_traj_"))):
+    md.paragraph(f"Initial headings (the direction of the first {hc.initial_heading_m:g} m of travel relative to home; "
+                 "R: mean vector length, 1 = all straight home; p: V-test towards home). *M. bagoti* after one "
+                 "learning walk heads home from 2 m but not from 4 m (spec section 9):")
+    md.table(rt.heading_rows(hm["initial_heading"], [f"after {WALK_LABELS[s]}" for s in range(len(hm["initial_heading"]))]))
+    for key in (f"{k}_success_by_stage", f"{k}_initial_headings", f"{k}_success_grid",
+                *sorted(f for f in figs if f.startswith(f"{k}_homing_traj_"))):
         if key in figs:
             md.image(setup.out_dir / figs[key], key)
 

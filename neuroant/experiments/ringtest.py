@@ -199,7 +199,7 @@ def fusion_configs(base: ModelConfig) -> dict[str, ModelConfig]:
 
 def homing_test_fused(
     stage_mbs: list[MushroomBody], eye, config: ModelConfig, keys: torch.Tensor, fusion: str = "vector_sum",
-    progress: bool = False,
+    progress: bool = False, walk_records: list | None = None,
 ) -> HomingResult:
     """:func:`neuroant.sim.homing.homing_test` with the odour and vision cues fused by ``fusion``.
 
@@ -211,7 +211,7 @@ def homing_test_fused(
         raise RingTestError(f"fusion must be one of {list(FUSIONS.values())}, got {fusion!r}")
     if len(stage_mbs) == 0:
         raise RingTestError("homing_test_fused needs at least one stage")
-    return homing_test(stage_mbs, eye, config, keys, progress=progress, fusion=fusion)
+    return homing_test(stage_mbs, eye, config, keys, progress=progress, fusion=fusion, walk_records=walk_records)
 
 
 # ============================================================================================
@@ -261,8 +261,8 @@ def _stages(setup: _Setup) -> list[tuple[str, Callable[[], Any]]]:
             def homing(f=f, cfg=cfg):
                 res = walks(f)
                 mbs = [MushroomBody.from_snapshot(s) for s in res.mb_snapshots]
-                return homing_test_fused(mbs, eye(cfg.homing.grid_spacing_m), cfg, res.keys,
-                                         fusion=FUSIONS[f], progress=setup.progress).to_dict()
+                return homing_test_fused(mbs, eye(cfg.homing.grid_spacing_m), cfg, res.keys, fusion=FUSIONS[f],
+                                         progress=setup.progress, walk_records=res.records).to_dict()
 
             stages.append((f"homing-{f}", homing))
     for angle, after in _rotation_conditions(setup):

@@ -38,6 +38,7 @@ from neuroant.brain import LateralHorn, LearningVector, MushroomBody, PathIntegr
 from neuroant.brain.learning_vector import LVInputs
 from neuroant.config import ModelConfig
 from neuroant.sim import random as rng
+from neuroant.sim.compass import nest_memories
 from neuroant.sim.driver import run
 from neuroant.sim.policies import percept_directions
 from neuroant.sim.records import STEP_DONE, STEP_LV, SimError
@@ -108,10 +109,12 @@ class HomingPolicy:
         B = walker_keys.shape[0]
         self.t_max, self.step_m = hc.max_steps, hc.step_m
         self.sigma_m = torch.full((B,), config.lateral_horn.sigma_m, dtype=self.dt)
-        self.senses = Senses(probe_distances_m=tuple(float(d) for d in hc.probe_distances_m),
+        self.senses = Senses(compass=hc.visual_compass, scan_deg=hc.compass_scan_deg, scan_signal=hc.compass_signal,
+                             temporal_gain=hc.temporal_gain,
+                             probe_distances_m=tuple(float(d) for d in hc.probe_distances_m),
                              probe_count=lvc.visual_probes, probe_relative=lvc.visual_probe_relative,
                              signal=hc.visual_signal, mbon_noise_sd=hc.mbon_noise_sd)  # fmt: skip
-        n_probes = len(hc.probe_distances_m) * lvc.visual_probes
+        n_probes = len(hc.probe_distances_m) * lvc.visual_probes if hc.visual_compass == "probe" else 0
         streams = {**HOMING_STREAMS, "mbon_noise": rng.Stream(_NOISE_STREAM, 2 * n_probes, step_offset=1)}
         self.n_probes = n_probes
         self.draws = rng.BlockDraws(walker_keys, 0, streams, self.dt)
@@ -131,7 +134,7 @@ class HomingPolicy:
         return Plan(active=active, learn=none, random=none, probe=active, homing=none, kind=kind)
 
     def mbon_noise(self, t: int) -> torch.Tensor | None:
-        if self.hc.mbon_noise_sd <= 0:
+        if self.hc.mbon_noise_sd <= 0 or self.n_probes == 0:
             return None
         return self.draws.normal("mbon_noise", t, self.n_probes)
 
@@ -165,12 +168,17 @@ def homing_test(
     keys: torch.Tensor,
     progress: bool = False,
     fusion: str | None = None,
+    walk_records: list | None = None,
 ) -> HomingResult:
     """Release every agent of every stage from every release point.
 
     Args:
         stage_mbs: one MB per stage (e.g. the snapshot after each walk), each of ``A`` agents.
+        eye: the world as the agents see it (``amplitudes``; ``sky`` and ``panorama_spec`` for the
+            rotational compass).
         keys: ``(A,)`` the agents' random keys.
+        walk_records: the learning walks' :class:`~neuroant.sim.records.WalkRecord` s, stage ``s``
+            after walk ``s`` (the rotational compass's snapshots are their pirouettes).
         fusion: ``'vector_sum'`` (the paper) or ``'ring_attractor'`` (odour and vision fused in the
             CX ring, the agent turning onto its bump with the steering read-out); default
             ``config.learning_vector.fusion``.
@@ -187,9 +195,15 @@ def homing_test(
     stage = torch.arange(S).repeat_interleave(A)[:, None]
     walker_keys = rng.derive_keys(keys.repeat(S)[:, None], stage, torch.arange(R)[None, :]).reshape(-1)
     lv_cfg = config.replace(learning_vector={"fusion": fusion})
+    nest = None
+    if config.homing.visual_compass == "rotational":
+        if walk_records is None or len(walk_records) < S:
+            raise SimError(f"the rotational compass needs the records of the {S} learning walks (walk_records)")
+        memories = nest_memories(walk_records[:S], eye, config, keys)
+        nest = type(memories[0]).concat(memories)
     brain = Brain(mb=MushroomBody.concat(stage_mbs), lh=LateralHorn(config=config.lateral_horn),
                   pi=PathIntegrator(config=config.path_integration),
-                  lv=LearningVector(lv_cfg.learning_vector, ring_config=config.ring_attractor))  # fmt: skip
+                  lv=LearningVector(lv_cfg.learning_vector, ring_config=config.ring_attractor), nest=nest)  # fmt: skip
     policy = HomingPolicy(config, walker_keys, release_xy, ring=brain.lv.ring)
     bar = None
     if progress:

@@ -5,7 +5,8 @@ read; pirouetting agents then learn it (so the novelty used for this step's weig
 before learning, spec section 5); the probes of agents taking a Learning-Vector step are read
 after learning and give theta_V, the probe direction of lowest novelty; then each cue of the
 Learning-Vector layer reports its familiarity and direction. Views and probes are rendered in
-one call of the eye. Where every probe of an agent is equally novel (a world without objects),
+one call of the eye. theta_V comes from the compass ``Senses.compass`` names
+(:mod:`neuroant.sim.compass`); only the probe compass reads probes. Where every probe of an agent is equally novel (a world without objects),
 vision has no direction: the spec's "lowest novelty" picks none, so the percept marks it
 (``direction_on``) instead of letting the first probe's direction (east) stand in for it; a tie
 between some of the probes keeps the first of the tied directions.
@@ -21,6 +22,7 @@ import torch
 
 from neuroant.brain.cues import CueContext
 from neuroant.brain.learning_vector import probe_angles, visual_direction
+from neuroant.sim.compass import agent_of, rotational_compass, temporal_compass
 from neuroant.sim.state import Percept, Plan, Senses, WalkState
 
 
@@ -62,14 +64,14 @@ def _read_views(mb, amp: torch.Tensor, idx: torch.Tensor, li: torch.Tensor, B: i
     if B > mb.n_agents and not bool(learn.any()):
         r_all = torch.zeros(B, 1 + V, n_vpn, dtype=amp.dtype)
         r_all[:, 0].index_put_((idx,), amp[:n_view])
-        r_all[:, 1:].index_put_((li,), amp[n_view:].view(-1, V, n_vpn))
+        r_all[:, 1:].index_put_((li,), amp[n_view:].view(li.shape[0], V, n_vpn))
         novelty = _per_agent(mb, r_all, mb.novelty)
         return novelty[:, 0], novelty[:, 1:], r_all[:, 1:]
     r_vpn = torch.zeros(B, n_vpn, dtype=amp.dtype).index_put_((idx,), amp[:n_view])
     r_mbon = _per_agent(mb, r_vpn, mb.novelty)
     if bool(learn.any()):
         mb.learn(r_vpn.detach(), learn)
-    r_vpn_p = torch.zeros(B, V, n_vpn, dtype=amp.dtype).index_put_((li,), amp[n_view:].view(-1, V, n_vpn))
+    r_vpn_p = torch.zeros(B, V, n_vpn, dtype=amp.dtype).index_put_((li,), amp[n_view:].view(li.shape[0], V, n_vpn))
     probes = _per_agent(mb, r_vpn_p, mb.novelty) if li.shape[0] else torch.zeros(B, V, dtype=r_mbon.dtype)
     return r_mbon, probes, r_vpn_p
 
@@ -83,6 +85,22 @@ def _theta_v(signal: torch.Tensor, angles: torch.Tensor, senses: Senses, grad: b
         return soft
     theta = visual_direction(signal.detach(), angles.detach())
     return theta + (soft - soft.detach()) if soft is not None else theta
+
+
+def _probe_compass(mb, probe_novelty, r_vpn_p, ang, li, plan, senses, mbon_noise, grad, dt):
+    """theta_V (B,) and aimless (B,) of the probe compass: the probe direction of lowest signal."""
+    B = plan.active.shape[0]
+    with torch.set_grad_enabled(grad):
+        signal = probe_novelty.to(dt)
+        if mbon_noise is not None and senses.mbon_noise_sd > 0:
+            signal = signal + senses.mbon_noise_sd * mbon_noise
+        if senses.signal == "normalised":
+            signal = signal / _per_agent(mb, r_vpn_p, mb.active_kcs).to(dt).clamp_min(1.0)
+        signal = signal.view(B, len(senses.probe_distances_m), -1).sum(1)
+        ang_all = torch.zeros(B, ang.shape[1], dtype=dt).index_put_((li,), ang)
+        theta_v = _theta_v(signal, ang_all, senses, grad).to(dt)
+    s = signal.detach()
+    return theta_v, plan.probe & (s.amax(1) == s.amin(1))
 
 
 def sense(brain, eye, state: WalkState, plan: Plan, senses: Senses, sigma_m: torch.Tensor,
@@ -101,28 +119,27 @@ def sense(brain, eye, state: WalkState, plan: Plan, senses: Senses, sigma_m: tor
     mb_dt = mb.w_kc2mbon.dtype
     grad = senses.vision_gradient and torch.is_grad_enabled()
     idx, li = plan.active.nonzero()[:, 0], plan.probe.nonzero()[:, 0]
-    ang, offsets = probe_offsets(senses, heading[li], dt)
+    probes = li if senses.compass == "probe" else li[:0]  # only the probe compass renders probes
+    ang, offsets = probe_offsets(senses, heading[probes], dt)
+    if senses.compass != "probe":
+        offsets = offsets[:, :0]
     V = offsets.shape[1]
     with torch.set_grad_enabled(grad):
         src = xy if grad else xy.detach()
-        pts = torch.cat([src[idx], (src[li, None, :] + offsets).reshape(-1, 2)])
+        pts = torch.cat([src[idx], (src[probes, None, :] + offsets).reshape(-1, 2)])
         amp = eye.amplitudes(pts).clamp_min(0.0).to(mb_dt)
-        r_mbon, probe_novelty, r_vpn_p = _read_views(mb, amp, idx, li, B, V, plan.learn)
+        r_mbon, probe_novelty, r_vpn_p = _read_views(mb, amp, idx, probes, B, V, plan.learn)
         r_mbon = r_mbon.to(dt)
     theta_v = torch.zeros(B, dtype=dt)
     aimless = torch.zeros(B, dtype=torch.bool)  # every probe equally novel: vision points nowhere
-    if li.shape[0]:
-        with torch.set_grad_enabled(grad):
-            signal = probe_novelty.to(dt)
-            if mbon_noise is not None and senses.mbon_noise_sd > 0:
-                signal = signal + senses.mbon_noise_sd * mbon_noise
-            if senses.signal == "normalised":
-                signal = signal / _per_agent(mb, r_vpn_p, mb.active_kcs).to(dt).clamp_min(1.0)
-            signal = signal.view(B, len(senses.probe_distances_m), -1).sum(1)
-            ang_all = torch.zeros(B, ang.shape[1], dtype=dt).index_put_((li,), ang)
-            theta_v = _theta_v(signal, ang_all, senses, grad).to(dt)
-            s = signal.detach()
-            aimless = plan.probe & (s.amax(1) == s.amin(1))
+    if senses.compass == "probe" and li.shape[0]:
+        theta_v, aimless = _probe_compass(mb, probe_novelty, r_vpn_p, ang, li, plan, senses, mbon_noise, grad, dt)
+    elif senses.compass == "rotational" and li.shape[0]:
+        walkers = agent_of(li, B, brain.nest.n_agents)
+        theta, aim = rotational_compass(brain.nest, eye, xy[li], walkers, senses)
+        theta_v[li], aimless[li] = theta.to(dt), aim
+    elif senses.compass == "temporal":
+        theta_v = torch.where(plan.probe, temporal_compass(r_mbon, state.lv, heading, senses.temporal_gain), theta_v)
     theta_pi, r_pi = brain.pi.decode(state.pi, true_xy_m=xy)
     ctx = CueContext(xy_m=xy, heading_rad=heading, sigma_m=sigma_m, brain=brain,
                      visual=(mb.familiarity(r_mbon).to(dt), theta_v), pi=(theta_pi.to(dt), r_pi.to(dt)),

@@ -85,15 +85,22 @@ class Percept(NamedTuple):
 class Senses:
     """How :func:`~neuroant.sim.sense.sense` reads the world.
 
-    Visual compass: ``probe_count`` directions (every 360/P deg, allocentric unless
+    Visual compass (``compass``, :mod:`neuroant.sim.compass`): ``'probe'``: ``probe_count`` directions (every 360/P deg, allocentric unless
     ``probe_relative``) at each of ``probe_distances_m``; theta_V minimises each direction's
     ``signal`` (``'novelty'`` r_mbon, or ``'normalised'`` r_mbon per active KC) summed over the
-    distances, with ``mbon_noise_sd`` Gaussian noise per probe (drawn by the policy).
+    distances, with ``mbon_noise_sd`` Gaussian noise per probe (drawn by the policy);
+    ``'rotational'``: the most familiar of the headings every ``scan_deg`` to the nest-facing
+    snapshot memory (``brain.nest``); ``'temporal'``: the MBON change since the last step, turning
+    by ``temporal_gain`` 45-deg steps per unit of r_mbon rise.
     Gradients (fitting): ``vision_gradient`` through the eye and the MB; theta_V through a
     soft-argmin at ``visual_temperature`` (``visual_mode='straight_through'`` keeps the argmin
     forward, ``'soft'`` uses it forward too); ``odour_surrogate`` the lateral horn's.
     """
 
+    compass: str = "probe"
+    scan_deg: float = 15.0
+    scan_signal: str = "normalised"
+    temporal_gain: float = 0.1
     probe_distances_m: tuple[float, ...] = (0.1,)
     probe_count: int = 6
     probe_relative: bool = False

@@ -48,6 +48,7 @@ class Brain:
     lh: LateralHorn
     pi: PathIntegrator
     lv: LearningVector
+    nest: Any = None  # the nest-facing snapshot memory (NestMemory) of the rotational compass
 
     @classmethod
     def build(cls, config: ModelConfig, n_agents: int, generator: torch.Generator | None,
@@ -63,7 +64,7 @@ class Brain:
         )
 
     def select(self, index: torch.Tensor) -> "Brain":
-        return Brain(mb=self.mb.select(index), lh=self.lh, pi=self.pi, lv=self.lv)
+        return Brain(mb=self.mb.select(index), lh=self.lh, pi=self.pi, lv=self.lv, nest=self.nest)
 
 
 @dataclass

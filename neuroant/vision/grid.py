@@ -62,7 +62,7 @@ class AmplitudeGrid:
         compile: bool = False,
         backend: str = "auto",
     ) -> None:
-        if isinstance(world, Eye):
+        if isinstance(world, Eye) or hasattr(world, "n_coefficients"):  # an eye, or any per-position features
             if eye_height_m is not None or compile or backend != "auto":
                 raise VisionInputError(
                     "eye_height_m, compile and backend must be unset when an Eye is given (the Eye has its own)"

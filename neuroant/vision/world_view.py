@@ -15,6 +15,7 @@ import torch
 
 from neuroant.vision.eye import Eye as _VisionEye
 from neuroant.vision.grid import AmplitudeGrid
+from neuroant.vision.panorama import block_rows_grid
 from neuroant.world import World
 
 
@@ -47,11 +48,54 @@ class WorldView:
             self._vision = _VisionEye(world, eye_height_m)  # prepares the world once
             self._grid = AmplitudeGrid(self._vision, spacing_m=grid_spacing_m, max_tiles=max_tiles) if grid_spacing_m > 0 else None
         self.n_views = 0  # views requested so far (for benchmarks)
+        self._max_tiles = max_tiles
+        self._view_grids: dict = {}  # the compass's coarse-view grids (see scan)
 
     def rotated(self, rotation_rad: float) -> "WorldView":
         """The same eye in the world rotated about the nest by ``rotation_rad`` (shares the cache)."""
         return WorldView(self.world, self.eye_height_m, self.grid_spacing_m, self.rotation_rad + rotation_rad,
                    max_tiles=self._grid.max_tiles if self._grid is not None else 16384, _shared=(self._vision, self._grid))
+
+    @property
+    def panorama_spec(self):
+        """The full panorama's pixel grid (:class:`~neuroant.vision.PanoramaSpec`) of :meth:`sky`."""
+        return self._vision.spec
+
+    def sky(self, xy_m: torch.Tensor, heading_rad: torch.Tensor) -> torch.Tensor:
+        """Sky masks ``(B, H, W)`` bool rendered at ``xy_m (B, 2)`` facing ``heading_rad (B,)``
+        (always rendered, never from the grid); in a rotated world, the original world seen
+        from the inversely rotated pose."""
+        xy = xy_m.reshape(-1, 2).to(torch.float64)
+        heading = heading_rad.reshape(-1).to(torch.float64)
+        if self.rotation_rad != 0.0:
+            c, s = math.cos(-self.rotation_rad), math.sin(-self.rotation_rad)
+            xy = torch.stack([c * xy[:, 0] - s * xy[:, 1], s * xy[:, 0] + c * xy[:, 1]], dim=1)
+            heading = heading - self.rotation_rad
+        self.n_views += xy.shape[0]
+        return self._vision.sky(xy, heading)
+
+    def scan(self, panorama, xy_m: torch.Tensor, shifts_px: torch.Tensor) -> torch.Tensor:
+        """Coarse views ``(B, K, P)`` of :class:`~neuroant.vision.panorama.LowResPanorama`
+        ``panorama`` at ``xy_m (B, 2)``, turned by ``shifts_px (K,)`` pixels from heading 0;
+        rendered, or with a grid spacing interpolated on a grid of their block rows (cached per
+        panorama and block width)."""
+        xy = xy_m.reshape(-1, 2).to(torch.float64)
+        heading = torch.zeros(xy.shape[0], dtype=torch.float64)
+        if self.rotation_rad != 0.0:
+            c, s = math.cos(-self.rotation_rad), math.sin(-self.rotation_rad)
+            xy = torch.stack([c * xy[:, 0] - s * xy[:, 1], s * xy[:, 0] + c * xy[:, 1]], dim=1)
+            heading = heading - self.rotation_rad
+        g = panorama.block(shifts_px)
+        self.n_views += xy.shape[0]
+        if self.grid_spacing_m <= 0:
+            return panorama.turn(panorama.block_rows(self._vision, xy, heading, g), shifts_px)
+        if self.rotation_rad != 0.0:  # the grid holds heading-0 views of the unrotated world
+            raise ValueError("a rotated WorldView with a grid cannot scan coarse views; use grid_spacing_m=0")
+        key = (panorama.width, panorama.height, panorama.interpolation, g)
+        if key not in self._view_grids:
+            self._view_grids[key] = block_rows_grid(self._vision, panorama, g, self.grid_spacing_m, self._max_tiles)
+        blocks = self._view_grids[key](xy).view(xy.shape[0], panorama.height, -1)
+        return panorama.turn(blocks, shifts_px)
 
     def amplitudes(self, xy_m: torch.Tensor) -> torch.Tensor:
         """``(..., 81)`` float32 Zernike amplitudes at ``xy_m (..., 2)`` (the renderer's precision).

@@ -2,6 +2,7 @@
 
 - :mod:`.walks`  -- trajectories, distance over steps, measures against biology, MBON traces and maps.
 - :mod:`.homing` -- homing runs, success per release point and per stage.
+- :mod:`.headings` -- released agents' initial headings relative to home (rose diagrams).
 - :mod:`.audit`  -- the fidelity audit: per-step novelty and visual familiarity per walk.
 - :mod:`.cues`   -- cue weights within and across walks, two groups compared.
 - :mod:`.predictions` -- the rotated panorama against its control, the plume field with its wind.
@@ -20,6 +21,7 @@ from neuroant.analysis.figures.cues import (
     plot_cue_weights_within_walk,
     plot_vision_comparison,
 )
+from neuroant.analysis.figures.headings import plot_initial_headings
 from neuroant.analysis.figures.homing import (
     plot_homing_trajectories,
     plot_success_by_stage,
@@ -58,7 +60,7 @@ __all__ = [
     "DPI", "FUSION_COLORS", "GROUP_COLORS", "MBON_LABEL", "OKABE_ITO",
     "WALK_COLORS",
     "plot_cue_weights_across_walks", "plot_cue_weights_within_walk", "plot_distance_over_steps", "plot_equivalence",
-    "plot_homing", "plot_homing_trajectories", "plot_mbon_heatmaps", "plot_mbon_traces", "plot_measures_vs_targets",
+    "plot_homing", "plot_homing_trajectories", "plot_initial_headings", "plot_mbon_heatmaps", "plot_mbon_traces", "plot_measures_vs_targets",
     "plot_odour_walks", "plot_rotation_vs_control", "plot_paired_trajectories", "plot_predictions", "plot_static_sweep", "plot_step_agreement",
     "plot_success_by_stage", "plot_success_grid", "plot_trajectories", "plot_vision_comparison",
 ]  # fmt: skip

@@ -1,0 +1,204 @@
+"""The nest-facing snapshot memory: a second mushroom body fed with coarse raw panoramas.
+
+During their pirouettes ants turn back and look towards the nest (Müller & Wehner 2010;
+Fleischmann et al. 2017). The classic familiarity model of visual homing (Baddeley et al. 2012;
+Ardin et al. 2016; Wystrach et al. 2013) stores such views in the mushroom body and later, when
+lost, scans headings and walks the most familiar one. This is that memory, as the authors
+prepared it (``VH_Instance_Homing`` in the reference code): one VPN per pixel of a 36 x 10 view of
+``1 - sky`` (:class:`~neuroant.vision.panorama.LowResPanorama`), 40,000 KCs with the reference
+wiring (each VPN onto 10-20 KCs), KC threshold 0.04, anti-Hebbian learning rate 0.015. It is a
+:class:`~neuroant.brain.MushroomBody` (the same cell types and learning rule); what differs is
+the read-out of many views at once.
+
+Reading many views. A homing scan reads ``K`` headings for every walker of every agent. With 360
+VPNs onto 40,000 KCs about 5,400 synapses land on ~5,000 KCs; ~90% of the driven KCs have one
+input and fold into per-VPN weights (as in :mod:`~neuroant.brain.mushroom_body`), and the ~370
+KCs with two or more inputs have 2-4 each. The MB's dense ``(360 x M)`` product would spend
+~180x the arithmetic on zeros, so :meth:`NestMemory.novelty` sums each multi-input KC's few
+inputs by gathering them (:func:`multi_inputs` lists them per KC).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from neuroant.brain.mb_wiring import MushroomBodyInputError
+from neuroant.brain.mushroom_body import _ACC, MushroomBody, _readout_weights
+from neuroant.config import MushroomBodyConfig
+from neuroant.vision.panorama import LowResPanorama
+
+# Walkers read per chunk: their (P x K) views and KC drives stay in cache.
+_CHUNK = 64
+
+
+def multi_inputs(w_vpn2kc_multi: torch.Tensor) -> torch.Tensor:
+    """``(B, M, F)`` long: the input VPNs of each multi-input KC, padded with ``n_vpn`` (a zero input).
+
+    ``w_vpn2kc_multi (B, n_vpn, M)`` 0/1; ``F`` is the largest fan-in.
+    """
+    B, V, M = w_vpn2kc_multi.shape
+    on = w_vpn2kc_multi.transpose(1, 2) > 0  # (B, M, V)
+    F = int(on.sum(-1).max()) if M else 0
+    # Stable sort puts the inputs (True) first, in VPN order; the rest are padding.
+    order = torch.argsort((~on).to(torch.int8), dim=-1, stable=True)[..., :F]
+    real = torch.arange(F)[None, None, :] < on.sum(-1, keepdim=True)
+    return torch.where(real, order, V)
+
+
+class NestMemory(nn.Module):
+    """Nest-facing views of ``n_agents`` ants in a mushroom body (``mb``: ``n_vpn`` = view pixels).
+
+    ``panorama`` is its input layer, the eye's coarse pathway (one VPN per pixel). Build with
+    :meth:`wired`; :meth:`learn` one view per agent; :meth:`novelty` of many views.
+    """
+
+    def __init__(self, mb: MushroomBody, panorama: LowResPanorama):
+        super().__init__()
+        if mb.config.n_vpn != panorama.n_pixels:
+            raise MushroomBodyInputError(f"the MB has {mb.config.n_vpn} VPNs for {panorama.n_pixels} view pixels")
+        self.mb, self.panorama = mb, panorama
+        self._inputs: tuple | None = None
+
+    @staticmethod
+    def mb_config(n_pixels: int, n_kc: int, eta: float, kc_threshold: float) -> MushroomBodyConfig:
+        """The memory's MB: the reference wiring (10-20 KCs per VPN), one VPN per view pixel."""
+        return MushroomBodyConfig(n_vpn=n_pixels, n_kc=n_kc, eta=eta, kc_threshold=kc_threshold)
+
+    @classmethod
+    def wired(cls, seeds: list[int], config: MushroomBodyConfig, panorama: LowResPanorama) -> "NestMemory":
+        """Naive memories, agent ``a`` wired from ``torch.Generator().manual_seed(seeds[a])``.
+
+        One generator per agent, so an agent's wiring does not depend on the batch it is in (the
+        MB's own draw is agent-major from one stream, and its ``(n_vpn, n_kc)`` uniforms per agent
+        are drawn per agent here to bound memory: 58 MB each at 360 x 40,000).
+        """
+        if not seeds:
+            raise MushroomBodyInputError("a nest memory needs at least one agent")
+        mbs = [MushroomBody(1, torch.Generator().manual_seed(int(s)), config, dtype=torch.float32) for s in seeds]
+        return cls(MushroomBody.concat(mbs), panorama)
+
+    @property
+    def n_agents(self) -> int:
+        return self.mb.n_agents
+
+    @property
+    def n_pixels(self) -> int:
+        return self.mb.config.n_vpn
+
+    def learn(self, views: torch.Tensor, mask: torch.Tensor) -> None:
+        """Anti-Hebbian learning of ``views (A, n_pixels)`` (one per agent) where ``mask (A,)``."""
+        self.mb.learn(views.to(self.mb.w_kc2mbon.dtype), mask)
+        self._inputs = None
+
+    def _read_out(self):
+        """Per-VPN single-KC weights and KC counts ``(A, 2, P)``, multi-KC weights and ones
+        ``(A, 2, M)`` (float64), and the multi-KCs' inputs; rebuilt after learning."""
+        if self._inputs is None:
+            wiring = self.mb.wiring
+            w_single, w_multi = self.mb._readout()
+            n_single, _ = _readout_weights(wiring, torch.ones_like(self.mb.w_kc2mbon))
+            self._inputs = (torch.stack([w_single, n_single], 1),
+                            torch.stack([w_multi, wiring.multi_mask.to(_ACC)], 1),
+                            multi_inputs(wiring.w_vpn2kc_multi))  # fmt: skip
+        return self._inputs
+
+    def novelty(self, views: torch.Tensor, agent: torch.Tensor, normalised: bool = False) -> torch.Tensor:
+        """MBON output ``(N, K)`` float64 for ``views (N, K, n_pixels)`` of walkers of agents ``agent (N,)``;
+        ``normalised``: divided by the number of KCs that fire (at least 1).
+
+        Per chunk of walkers the views are laid out pixel-major, ``(n, P + 1, K)`` with a zero
+        pixel for padding, so a multi-input KC's inputs are whole rows of ``K`` headings.
+        Single-input KCs read ``[r > theta] . w_single``; sums of 0/1 times float32 weights are
+        exact in float64, so a walker's novelty does not depend on the chunk it is read in.
+        """
+        N, K, P = views.shape
+        if P != self.n_pixels:
+            raise MushroomBodyInputError(f"views must have {self.n_pixels} pixels, got {P}")
+        single, multi, inputs = self._read_out()
+        thr = self.mb.config.kc_threshold
+        M, F = inputs.shape[1], inputs.shape[2]
+        out = torch.empty(N, K, dtype=_ACC)
+        for lo in range(0, N, _CHUNK):
+            a = agent[lo : lo + _CHUNK]
+            n = a.shape[0]
+            r = torch.zeros(n, P + 1, K, dtype=torch.float32)
+            r[:, :P] = views[lo : lo + _CHUNK].transpose(1, 2).clamp_min(0)  # r_vpn = max(pixel, 0)
+            val = torch.bmm(single[a], (r[:, :P] > thr).to(_ACC))  # (n, 2, K): MBON input, KCs firing
+            if M:
+                rows = (torch.arange(n)[:, None] * (P + 1) + inputs[a].reshape(n, -1)).reshape(-1)
+                drive = r.view(-1, K).index_select(0, rows).view(n, M, F, K).sum(2)
+                val += torch.bmm(multi[a], (drive > thr).to(_ACC))
+            mbon = val[:, 0].clamp_min(0)
+            out[lo : lo + _CHUNK] = mbon / val[:, 1].clamp_min(1) if normalised else mbon
+        return out
+
+    @classmethod
+    def concat(cls, memories: list["NestMemory"]) -> "NestMemory":
+        """One batch of the memories' agents, in order (they share the panorama)."""
+        return cls(MushroomBody.concat([m.mb for m in memories]), memories[0].panorama)
+
+    def clone(self) -> "NestMemory":
+        return NestMemory(self.mb.clone(), self.panorama)
+
+
+class SnapshotMemory(nn.Module):
+    """Every nest-facing view kept as it was seen: the "perfect memory" of Baddeley et al. (2012).
+
+    The familiarity of a view is its smallest image difference to the stored snapshots (the mean
+    squared pixel difference, Zeil et al. 2003's image difference function): a nearest-neighbour
+    memory, where the mushroom body above sums all its learning into each KC's one weight. Same
+    interface as :class:`NestMemory`: ``learn`` one view per agent, ``novelty`` of many views
+    (``normalised`` is accepted and changes nothing: a difference needs no normalising).
+
+    ``views (A, S, P)`` float32 snapshots, ``count (A,)`` how many each agent holds.
+    """
+
+    def __init__(self, views: torch.Tensor, count: torch.Tensor, panorama: LowResPanorama):
+        super().__init__()
+        if views.dim() != 3 or views.shape[2] != panorama.n_pixels:
+            raise MushroomBodyInputError(f"snapshots must be (A, S, {panorama.n_pixels}), got {tuple(views.shape)}")
+        self.views, self.count, self.panorama = views, count, panorama
+
+    @classmethod
+    def empty(cls, n_agents: int, panorama: LowResPanorama) -> "SnapshotMemory":
+        return cls(torch.zeros(n_agents, 0, panorama.n_pixels), torch.zeros(n_agents, dtype=torch.long), panorama)
+
+    @property
+    def n_agents(self) -> int:
+        return self.views.shape[0]
+
+    def learn(self, views: torch.Tensor, mask: torch.Tensor) -> None:
+        """Store ``views (A, P)`` of the agents where ``mask (A,)``."""
+        A, S = self.views.shape[:2]
+        if int((self.count + mask.long()).max()) > S:  # grow by one slot
+            self.views = torch.cat([self.views, torch.zeros(A, 1, self.views.shape[2])], dim=1)
+        a = mask.nonzero()[:, 0]
+        self.views[a, self.count[a]] = views[a].to(torch.float32)
+        self.count = self.count + mask.long()
+
+    def novelty(self, views: torch.Tensor, agent: torch.Tensor, normalised: bool = False) -> torch.Tensor:
+        """``(N, K)`` float64: the smallest mean squared difference of each of ``views (N, K, P)`` to
+        the snapshots of its agent ``agent (N,)`` (``inf`` for an agent with none)."""
+        N, K, P = views.shape
+        S = self.views.shape[1]
+        out = torch.full((N, K), float("inf"), dtype=torch.float64)
+        if S == 0:
+            return out
+        held = torch.arange(S)[None, :] < self.count[:, None]  # (A, S)
+        for lo in range(0, N, _CHUNK):
+            a = agent[lo : lo + _CHUNK]
+            x, s = views[lo : lo + _CHUNK].to(torch.float64), self.views[a].to(torch.float64)
+            d = (x * x).sum(-1)[:, :, None] + (s * s).sum(-1)[:, None, :] - 2 * torch.bmm(x, s.transpose(1, 2))
+            d = torch.where(held[a][:, None, :], d.clamp_min(0) / P, float("inf"))
+            out[lo : lo + _CHUNK] = d.amin(-1)
+        return out
+
+    @classmethod
+    def concat(cls, memories: list["SnapshotMemory"]) -> "SnapshotMemory":
+        S = max(m.views.shape[1] for m in memories)
+        views = [torch.nn.functional.pad(m.views, (0, 0, 0, S - m.views.shape[1])) for m in memories]
+        return cls(torch.cat(views), torch.cat([m.count for m in memories]), memories[0].panorama)
+
+    def clone(self) -> "SnapshotMemory":
+        return SnapshotMemory(self.views.clone(), self.count.clone(), self.panorama)

@@ -1,0 +1,196 @@
+"""Low-resolution panoramas for the rotational compass: 36 x 10 views, scanned by rolling columns.
+
+An ant's compound eye sees the skyline at a few degrees' resolution, and the classic familiarity
+models of visual homing (Baddeley et al. 2012; Ardin et al. 2016; Wystrach et al. 2013) feed a
+mushroom body with such coarse raw panoramas: turning on the spot rolls the panorama's columns,
+and the most familiar heading is the one whose rolled view best matches what was stored.
+
+:class:`LowResPanorama` turns full sky masks (``(B, H, W)`` bool, :meth:`neuroant.vision.Eye.sky`)
+into ``w x h`` views of ``1 - sky`` (the fraction of each coarse pixel covered by ground or
+objects, the authors' ``1 - img / 255``), resized with OpenCV's ``cv2.resize``. A resize is
+linear and separable, so it is held as two matrices, ``Ry (h, H)`` and ``Rx (w, W)``, read off
+``cv2.resize`` itself (the resize of an identity image), and a view is ``Ry @ image @ Rx.T``.
+
+Scanning headings. A view at heading ``theta + d`` (``d`` whole pixels, counter-clockwise) is the
+view at ``theta`` with its columns rolled by ``-d``: columns are relative azimuths growing to the
+left. The scan rolls *before* resizing, as the eye would turn: ``view_d = Ry @ roll(image, -d) @ Rx.T``.
+When ``W`` is a multiple of ``w`` (360 = 10 x 36), ``Rx`` repeats one kernel every ``W / w``
+columns (``Rx[c, j] = k[j - c W/w]``), so every roll's resize is one circular filtering of the
+row-resized image followed by picking columns: ``O(W)`` per view for all headings instead of one
+resize per heading, and one render per position instead of one per heading.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+
+from neuroant.vision.geometry import PanoramaSpec, VisionInputError
+
+INTERPOLATIONS = ("area", "linear")
+_CHUNK = 64
+
+
+def _cv2_flag(interpolation: str) -> int:
+    import cv2
+
+    return {"area": cv2.INTER_AREA, "linear": cv2.INTER_LINEAR}[interpolation]
+
+
+def resize(image: np.ndarray, width: int, height: int, interpolation: str = "area") -> np.ndarray:
+    """``cv2.resize`` of a float ``(H, W)`` image to ``(height, width)`` (the ground truth of this module)."""
+    import cv2
+
+    if interpolation not in INTERPOLATIONS:
+        raise VisionInputError(f"interpolation must be one of {INTERPOLATIONS}, got {interpolation!r}")
+    return cv2.resize(np.ascontiguousarray(image, dtype=np.float64), (width, height),
+                      interpolation=_cv2_flag(interpolation))  # fmt: skip
+
+
+class LowResPanorama:
+    """``width x height`` views (flattened row-major, ``width * height`` values) from full sky masks.
+
+    Args:
+        spec: the full panorama's pixel grid (must cover 360 deg: the scan wraps around).
+        width, height: the coarse view (the authors' 36 x 10).
+        interpolation: ``"area"`` (each coarse pixel averages the fine pixels it covers, like an
+            ommatidium's acceptance angle) or ``"linear"`` (``cv2.resize``'s default, which at a 10x
+            reduction samples two fine columns per coarse one and aliases under rotation).
+    """
+
+    def __init__(self, spec: PanoramaSpec, width: int = 36, height: int = 10, interpolation: str = "area"):
+        if spec.az_fov_deg != 360.0:
+            raise VisionInputError(f"the compass scans a full turn: az_fov_deg must be 360, got {spec.az_fov_deg}")
+        if interpolation not in INTERPOLATIONS:
+            raise VisionInputError(f"interpolation must be one of {INTERPOLATIONS}, got {interpolation!r}")
+        H, W = spec.n_rows, spec.n_cols
+        for name, v, most in (("width", width, W), ("height", height, H)):
+            if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= most:
+                raise VisionInputError(f"{name} must be an integer in [1, {most}], got {v!r}")
+        if W % width:
+            raise VisionInputError(f"width {width} must divide the panorama's {W} columns (the scan rolls whole columns)")
+        self.spec, self.width, self.height, self.interpolation = spec, width, height, interpolation
+        self.stride = W // width  # fine columns per coarse column
+        self.ry = torch.from_numpy(resize(np.eye(H), H, height, interpolation)).to(torch.float32)  # (h, H)
+        rx = resize(np.eye(W), width, W, interpolation).T  # (w, W)
+        self.kernel = self._column_kernel(rx)
+
+    def _column_kernel(self, rx: np.ndarray) -> torch.Tensor:
+        """``(W,)`` the kernel ``k`` with ``Rx[c, j] = k[(j - c stride) mod W]``; checks the structure."""
+        W = rx.shape[1]
+        k = rx[0]
+        for c in range(rx.shape[0]):
+            if not np.allclose(np.roll(k, c * self.stride), rx[c], atol=1e-12):
+                raise VisionInputError(f"cv2's {self.interpolation} resize to width {self.width} is not a repeated "
+                                       f"kernel over {W} columns; choose a width that divides {W}")  # fmt: skip
+        return torch.from_numpy(k).to(torch.float32)
+
+    @property
+    def n_pixels(self) -> int:
+        return self.width * self.height
+
+    def block(self, shifts_px: torch.Tensor) -> int:
+        """The widest column block ``g`` (dividing ``W``) on which the kernel is constant and at
+        whose multiples every needed column lies: the mask is summed over such blocks first."""
+        W = self.kernel.shape[0]
+        g0 = self.stride
+        for v in shifts_px.tolist():
+            g0 = math.gcd(g0, int(v) % W)
+        blocks = self.kernel.view(-1, 1)
+        for g in range(g0, 0, -1):  # the divisors of g0, widest first (g = 1 always qualifies)
+            blocks = self.kernel.view(-1, g)
+            if g0 % g == 0 and bool((blocks == blocks[:, :1]).all()):
+                break
+        return g
+
+    def _plan(self, shifts_px: torch.Tensor, g: int | None = None):
+        """What a turn reads: block width ``g``, the block columns ``at (J, T)`` each needed
+        filtered column sums, their weights ``(T,)``, and ``where (K, w)`` each view's columns in J."""
+        W = self.spec.n_cols
+        g = self.block(shifts_px) if g is None else g
+        cols = (torch.arange(self.width)[None, :] * self.stride + shifts_px.long()[:, None]) % W  # (K, w)
+        if bool((cols % g).any()):
+            raise VisionInputError(f"shifts {shifts_px.tolist()} are not multiples of the block width {g}")
+        need, where = torch.unique(cols // g, return_inverse=True)  # block columns read, (K, w) into them
+        kg = self.kernel.view(-1, g)[:, 0]  # per-column weight of each block of the kernel
+        taps = kg.nonzero()[:, 0]
+        return g, (need[:, None] + taps[None, :]) % (W // g), kg[taps], where
+
+    def turn(self, blocks: torch.Tensor, shifts_px: torch.Tensor) -> torch.Tensor:
+        """Views ``(b, K, h w)`` turned by ``shifts_px (K,)`` pixels from the block rows
+        ``blocks (b, h, W / g)`` (:meth:`block_rows`); ``g`` is read off their width."""
+        g = self.spec.n_cols // blocks.shape[-1]
+        _, at, weights, where = self._plan(shifts_px, g)
+        views = (blocks[:, :, at] @ weights)[:, :, where]  # filtered at the needed columns, then picked
+        return views.transpose(1, 2).reshape(views.shape[0], -1, self.n_pixels)
+
+    def _blocks(self, rows: torch.Tensor, g: int) -> torch.Tensor:
+        return rows.view(rows.shape[0], self.height, -1, g).sum(-1)
+
+    def scan(self, sky: torch.Tensor, shifts_px: torch.Tensor) -> torch.Tensor:
+        """Views ``(B, K, h w)`` float32 at headings turned by ``shifts_px (K,)`` whole pixels (CCW)
+        from the sky masks ``sky (B, H, W)`` bool at heading 0.
+
+        The rows are resized first (one product per chunk of views), then summed over column
+        blocks of width ``g`` (5 for the area kernel and a 15 deg scan), the kernel filters only
+        the block columns the views read, and each heading's view picks its columns.
+        """
+        H, W = self.spec.n_rows, self.spec.n_cols
+        if sky.dim() != 3 or tuple(sky.shape[1:]) != (H, W) or sky.dtype != torch.bool:
+            raise VisionInputError(f"sky must be a (B, {H}, {W}) bool tensor, got {tuple(sky.shape)} {sky.dtype}")
+        g = self.block(shifts_px)
+        out = torch.empty(sky.shape[0], shifts_px.shape[0], self.n_pixels, dtype=torch.float32)
+        row_sums = self.ry.sum(1, keepdim=True)  # rows of 1 - sky = row_sums - Ry @ sky
+        for lo in range(0, sky.shape[0], _CHUNK):  # chunks stay in cache
+            sky_f = sky[lo : lo + _CHUNK].view(torch.uint8).to(torch.float32)  # the fastest bool -> float here
+            out[lo : lo + _CHUNK] = self.turn(self._blocks(row_sums - torch.matmul(self.ry, sky_f), g), shifts_px)
+        return out
+
+    def block_rows(self, eye, xy_m: torch.Tensor, heading_rad: torch.Tensor, g: int) -> torch.Tensor:
+        """``(B, h, W / g)`` float32: the ground fraction of the views ``eye`` (a
+        :class:`~neuroant.vision.Eye` of this grid) renders at ``xy_m (B, 2)``, ``heading_rad (B,)``,
+        rows resized and columns summed in blocks of ``g``, straight from the renderer's coverage.
+
+        Rows above the view's highest object are sky and rows below the horizon ground in every
+        view, so only the rows in between are resized: no sky mask is built, and a few dozen
+        rows are multiplied instead of all of them. Linear in the image, so views interpolated
+        between grid nodes (:class:`~neuroant.vision.AmplitudeGrid`) interpolate these.
+        """
+        if eye.spec != self.spec:
+            raise VisionInputError(f"the eye's panorama {eye.spec} is not this one's {self.spec}")
+        n_sky = self.spec.n_sky_rows
+        ground = self.ry[:, n_sky:].sum(1, keepdim=True)  # below the horizon: ground in every view
+        out = torch.empty(xy_m.shape[0], self.height, self.spec.n_cols // g, dtype=torch.float32)
+        for views, cov in eye._coverage_chunks(xy_m, heading_rad):
+            covered = (cov.counts.transpose(1, 2) > 0).view(torch.uint8).to(torch.float32)  # (b, rows, W)
+            ry = self.ry[:, cov.row0 : n_sky]
+            idx = torch.arange(xy_m.shape[0])[views]
+            for lo in range(0, idx.shape[0], _CHUNK):
+                out[idx[lo : lo + _CHUNK]] = self._blocks(ground + torch.matmul(ry, covered[lo : lo + _CHUNK]), g)
+        return out
+
+    def views(self, sky: torch.Tensor) -> torch.Tensor:
+        """``(B, h w)`` the coarse views of ``sky (B, H, W)`` as they are (no turn)."""
+        return self.scan(sky, torch.zeros(1, dtype=torch.long))[:, 0]
+
+
+class _BlockRowsEye:
+    """What :class:`~neuroant.vision.AmplitudeGrid` tabulates for the compass: flattened block rows
+    at heading 0 (the grid's ``amplitudes`` are any per-position features)."""
+
+    def __init__(self, eye, panorama: LowResPanorama, g: int):
+        self.eye, self.panorama, self.g = eye, panorama, g
+        self.n_coefficients = panorama.height * panorama.spec.n_cols // g
+
+    def amplitudes(self, xy: torch.Tensor) -> torch.Tensor:
+        heading = torch.zeros(xy.shape[0], dtype=torch.float64)
+        return self.panorama.block_rows(self.eye, xy, heading, self.g).reshape(xy.shape[0], -1)
+
+
+def block_rows_grid(eye, panorama: LowResPanorama, g: int, spacing_m: float, max_tiles: int):
+    """A lazily filled, bilinearly interpolated grid of :meth:`LowResPanorama.block_rows` at heading 0."""
+    from neuroant.vision.grid import AmplitudeGrid
+
+    return AmplitudeGrid(_BlockRowsEye(eye, panorama, g), spacing_m=spacing_m, max_tiles=max_tiles)
