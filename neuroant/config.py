@@ -212,7 +212,7 @@ class HomingConfig:
     success_radius_m: float = _f(0.25, "success: reaching this distance from the nest", min=0.0, min_exclusive=True)
     kappa: float = _f(30.0, "von Mises heading noise on homing steps", min=0.0)
     near_max_m: float = _f(4.0, "'near' releases are at most this far", min=0.0)
-    grid_spacing_m: float = _f(0.1, "amplitude-grid spacing for the homing test and heat maps (0 = render every view)", min=0.0)
+    grid_spacing_m: float = _f(0.1, "view-grid spacing for the homing test (amplitudes, compass views) and heat maps (0 = render)", min=0.0)
     visual_signal: str = _f(
         "novelty",
         "what the visual compass minimises over its probes: 'novelty' (r_mbon, the spec's rule) or "

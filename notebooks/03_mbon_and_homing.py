@@ -54,7 +54,7 @@ nb.show(fig.plot_mbon_heatmaps(maps, nb.out / "mbon_heatmaps.png"))
 # ## Figure 5: the homing test
 
 # %%
-h = homing_test(mbs, homing_eye, cfg, result.keys, progress=nb.progress)
+h = homing_test(mbs, homing_eye, cfg, result.keys, progress=nb.progress, walk_records=result.records)
 table = ms.homing_success_table(h.success, h.release_dist_m, near_m=(0.0, cfg.homing.near_max_m),
                                 far_m=(cfg.homing.near_max_m + 1e-9, float("inf")))
 labels = [f"after LW{s + 1}" for s in range(table.all.shape[1])]

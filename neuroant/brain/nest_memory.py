@@ -30,6 +30,7 @@ from neuroant.vision.panorama import LowResPanorama
 
 # Walkers read per chunk: their (P x K) views and KC drives stay in cache.
 _CHUNK = 64
+_SNAPSHOT_CHUNK = 256
 
 
 def multi_inputs(w_vpn2kc_multi: torch.Tensor) -> torch.Tensor:
@@ -179,19 +180,24 @@ class SnapshotMemory(nn.Module):
 
     def novelty(self, views: torch.Tensor, agent: torch.Tensor, normalised: bool = False) -> torch.Tensor:
         """``(N, K)`` float64: the smallest mean squared difference of each of ``views (N, K, P)`` to
-        the snapshots of its agent ``agent (N,)`` (``inf`` for an agent with none)."""
+        the snapshots of its agent ``agent (N,)`` (``inf`` for an agent with none).
+
+        ``|x - s|^2 = |x|^2 + |s|^2 - 2 x.s`` in one batched float32 product per chunk (every
+        walker's of the same shape, so its result does not depend on the batch).
+        """
         N, K, P = views.shape
         S = self.views.shape[1]
         out = torch.full((N, K), float("inf"), dtype=torch.float64)
         if S == 0:
             return out
         held = torch.arange(S)[None, :] < self.count[:, None]  # (A, S)
-        for lo in range(0, N, _CHUNK):
-            a = agent[lo : lo + _CHUNK]
-            x, s = views[lo : lo + _CHUNK].to(torch.float64), self.views[a].to(torch.float64)
-            d = (x * x).sum(-1)[:, :, None] + (s * s).sum(-1)[:, None, :] - 2 * torch.bmm(x, s.transpose(1, 2))
-            d = torch.where(held[a][:, None, :], d.clamp_min(0) / P, float("inf"))
-            out[lo : lo + _CHUNK] = d.amin(-1)
+        s2 = (self.views * self.views).sum(-1)  # (A, S)
+        for lo in range(0, N, _SNAPSHOT_CHUNK):
+            a, x = agent[lo : lo + _SNAPSHOT_CHUNK], views[lo : lo + _SNAPSHOT_CHUNK].to(torch.float32)
+            d = torch.baddbmm((x * x).sum(-1, keepdim=True) + s2[a][:, None, :], x, self.views[a].transpose(1, 2),
+                              alpha=-2.0)  # (n, K, S): |x|^2 + |s|^2 - 2 x.s  # fmt: skip
+            d = torch.where(held[a][:, None, :], d, float("inf")).amin(-1)
+            out[lo : lo + _SNAPSHOT_CHUNK] = d.clamp_min(0).double() / P
         return out
 
     @classmethod

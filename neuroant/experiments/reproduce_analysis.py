@@ -12,6 +12,7 @@ import numpy as np
 
 from neuroant.analysis import measures as ms
 from neuroant.analysis.statistics import (
+    bootstrap_ci,
     describe,
     holm,
     paired_comparison,
@@ -164,6 +165,16 @@ def _homing(p: Preset, h: HomingResult) -> tuple[dict, list[dict]]:
     return out, rows
 
 
+def _paired_effect(treated, control) -> dict:
+    """Mean paired difference (treated - control, same agents) with a 95% percentile bootstrap CI
+    (10,000 resamples of the agents, a fixed generator: the same run gives the same interval)."""
+    d = np.asarray(treated, dtype=np.float64) - np.asarray(control, dtype=np.float64)
+    if d.size < 2:
+        return {"mean": float(d.mean()) if d.size else float("nan"), "ci95": [float("nan"), float("nan")], "n": int(d.size)}
+    ci = bootstrap_ci(d, np.mean, 10_000, np.random.default_rng(0))
+    return {"mean": ci.estimate, "ci95": [ci.lo, ci.hi], "n": int(d.size)}
+
+
 def _rotation(payload: dict) -> dict:
     """Inward index, maximum distance and area of the first rotated walk against its control."""
     ctrl = _records(payload["control"])
@@ -177,6 +188,7 @@ def _rotation(payload: dict) -> dict:
             "walk": k + 1,
             "inward_index_control": float(np.mean(ms.inward_index(ctrl[k]))),
             "inward_index_rotated": float(np.mean(ms.inward_index(recs[k]))),
+            "inward_index_effect": _paired_effect(ms.inward_index(recs[k]), ms.inward_index(ctrl[k])),
             "max_distance_control_m": float(np.median(ms.column(c_rows, "max_distance_m", k + 1))),
             "max_distance_rotated_m": float(np.median(ms.column(r_rows, "max_distance_m", k + 1))),
             "area_control_m2": float(np.median(ms.column(c_rows, "area_m2", k + 1))),

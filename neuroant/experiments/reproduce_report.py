@@ -244,6 +244,11 @@ def _comparisons(md: Markdown, setup: Setup, m: dict, figs: dict[str, str]) -> N
         md.paragraph("The first walk in the rotated world against the same agents' walk in the unrotated control. "
                      "Prediction: exploration turns inward (a higher inward index), more so in experienced agents. "
                      "Holm over every comparison of this table.")
+        md.paragraph("Effect on the inward index (rotated − control, same agents; 95% bootstrap CI): " + "; ".join(
+            f"rotated after LW{c} ({v['label']}): {v['inward_index_effect']['mean']:+.3f} "
+            f"[{v['inward_index_effect']['ci95'][0]:+.3f}, {v['inward_index_effect']['ci95'][1]:+.3f}]"
+            for c, v in pr["conditions"].items()) + ". The learning walks steer by the spec's probe compass; the "
+            "rotational compass (nest-facing snapshots) steers only the homing test, so it does not enter this prediction.")
         md.table([{"rotated after": f"LW{c}", **v} for c, v in pr["conditions"].items()],
                  columns=["rotated after", "label", "walk", "inward_index_control", "inward_index_rotated",
                           "max_distance_control_m", "max_distance_rotated_m", "area_control_m2", "area_rotated_m2"])

@@ -2,14 +2,33 @@
 
 After each learning walk a copy of every agent's MB is released at 64 points (1..8 m x 8
 directions). Learning is off and path integration carries no useful vector, so the Homing
-Vector is ``alpha u(theta_O) + gamma u(theta_V)`` with no offset. All agents x stages x
+Vector is ``alpha u(theta_O) + gamma u(theta_V)`` with no offset (gamma from the Zernike mushroom
+body's familiarity, the spec's rule; theta_V from the visual compass). All agents x stages x
 releases run as one batch on the walk engine (:func:`neuroant.sim.driver.run`), with
 :class:`HomingPolicy`: no pirouettes, no random steps, no offset (A_c = 0), and the PI cue
 switched off (its weight is 0), so the fusion is the Learning-Vector layer's own.
 
 Our choices (config :class:`neuroant.config.HomingConfig`), and why:
 
-- visual probes at 1, 2 and 4 m in each of the P_V directions, theta_V the direction whose
+- the visual compass (``visual_compass``, :mod:`neuroant.sim.compass`) is **rotational** by
+  default: at every pirouette of its learning walks the agent keeps the 36 x 10 view it sees
+  facing the nest (as its path integrator points it: ants turn back to look at the nest during
+  pirouettes, Müller & Wehner 2010); released, it scans 24 headings (every 15 deg: the authors'
+  ``Scan_Interval``) by rolling one rendered panorama, and theta_V is the heading whose view is
+  closest to a stored one (Baddeley et al. 2012's perfect memory; Zeil et al. 2003's image
+  difference). Measured on World.mat and the built-in world (10 agents x 64 releases; the
+  README), it is the only compass whose homing improves over the walks on both. The spec's
+  probe rule fails at the test's scale because Zernike amplitudes generalise over metres; the
+  authors' 40,000-KC mushroom body of these views (``compass_memory='mushroom_body'``) fails
+  because its single-input KCs sum every view into one weight per pixel
+  (:mod:`neuroant.brain.nest_memory`); Sun et al. 2020's temporal comparison
+  (``'temporal'``) fails because the MBON change per step is far below its step-to-step noise;
+- the rotational compass's 36 x 10 view, 15 deg scan and the area resize (an ommatidium
+  averages its acceptance angle; ``cv2.resize``'s default linear interpolation at 10x samples two
+  fine columns per coarse one) are config fields; its coarse views come from a 0.1 m grid of
+  heading-0 views (``grid_spacing_m``), interpolated linearly before the scan (the resize is
+  linear): 95% of scans choose the heading the exact views choose (World.mat, 400 points);
+- with ``visual_compass='probe'``: visual probes at 1, 2 and 4 m in each of the P_V directions, theta_V the direction whose
   r_mbon summed over the three is lowest (the spec's lowest-novelty rule, at the test's
   scale). With the walks' single 0.1 m probe, the learned drop in r_mbon between neighbouring
   probes (~1.5 per 0.1 m after walk 4) is far below how much the number of KCs a view

@@ -76,6 +76,7 @@ class LowResPanorama:
         self.ry = torch.from_numpy(resize(np.eye(H), H, height, interpolation)).to(torch.float32)  # (h, H)
         rx = resize(np.eye(W), width, W, interpolation).T  # (w, W)
         self.kernel = self._column_kernel(rx)
+        self._turn_cache: dict = {}
 
     def _column_kernel(self, rx: np.ndarray) -> torch.Tensor:
         """``(W,)`` the kernel ``k`` with ``Rx[c, j] = k[(j - c stride) mod W]``; checks the structure."""
@@ -120,11 +121,29 @@ class LowResPanorama:
 
     def turn(self, blocks: torch.Tensor, shifts_px: torch.Tensor) -> torch.Tensor:
         """Views ``(b, K, h w)`` turned by ``shifts_px (K,)`` pixels from the block rows
-        ``blocks (b, h, W / g)`` (:meth:`block_rows`); ``g`` is read off their width."""
-        g = self.spec.n_cols // blocks.shape[-1]
-        _, at, weights, where = self._plan(shifts_px, g)
-        views = (blocks[:, :, at] @ weights)[:, :, where]  # filtered at the needed columns, then picked
-        return views.transpose(1, 2).reshape(views.shape[0], -1, self.n_pixels)
+        ``blocks (b, h, W / g)`` (:meth:`block_rows`); ``g`` is read off their width.
+
+        One gather: view pixel ``(k, r, c)`` sums the kernel's ``T`` block columns of row ``r``
+        that coarse column ``c`` at shift ``k`` covers (:meth:`_turn_index`, cached per shift set).
+        """
+        b, h, n_blocks = blocks.shape
+        index, weights = self._turn_index(shifts_px, self.spec.n_cols // n_blocks)
+        K = shifts_px.shape[0]
+        picked = blocks.reshape(b, h * n_blocks).index_select(1, index).view(b, K * self.n_pixels, -1)  # (b, K P, T)
+        out = picked[:, :, 0] * weights[0]
+        for t in range(1, weights.shape[0]):  # the kernel's few taps: elementwise beats a product of width T
+            out += picked[:, :, t] * weights[t]
+        return out.view(b, K, self.n_pixels)
+
+    def _turn_index(self, shifts_px: torch.Tensor, g: int) -> tuple[torch.Tensor, torch.Tensor]:
+        key = (tuple(shifts_px.tolist()), g)
+        if key not in self._turn_cache:
+            _, at, weights, where = self._plan(shifts_px, g)  # at (J, T), where (K, w)
+            n_blocks = self.spec.n_cols // g
+            rows = torch.arange(self.height)[None, :, None, None] * n_blocks  # (1, h, 1, 1)
+            index = rows + at[where][:, None, :, :]  # (K, h, w, T): row r's block columns
+            self._turn_cache[key] = (index.reshape(-1), weights)
+        return self._turn_cache[key]
 
     def _blocks(self, rows: torch.Tensor, g: int) -> torch.Tensor:
         return rows.view(rows.shape[0], self.height, -1, g).sum(-1)
