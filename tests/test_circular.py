@@ -7,7 +7,12 @@ import math
 import numpy as np
 from scipy import stats
 
-from neuroant.analysis.circular import initial_heading_table, initial_headings, mean_vector_length, v_test
+from neuroant.analysis.circular import (
+    initial_heading_table,
+    initial_headings,
+    mean_vector_length,
+    v_test,
+)
 
 
 def test_v_test_on_known_samples():

@@ -50,7 +50,7 @@ def initial_headings(xy_m: np.ndarray, path_m: float, step_m: float) -> np.ndarr
     direction from the release to the nest (the origin). An agent that stopped before (at the
     nest) uses its last position, which repeats in the records.
     """
-    n = min(int(math.ceil(path_m / step_m - 1e-9)), xy_m.shape[0] - 1)
+    n = min(math.ceil(path_m / step_m - 1e-9), xy_m.shape[0] - 1)
     start, later = xy_m[0], xy_m[n]
     travel = np.arctan2(later[..., 1] - start[..., 1], later[..., 0] - start[..., 0])
     home = np.arctan2(-start[..., 1], -start[..., 0])

@@ -30,7 +30,6 @@ from neuroant.vision.panorama import LowResPanorama
 
 # Walkers read per chunk: their (P x K) views and KC drives stay in cache.
 _CHUNK = 64
-_SNAPSHOT_CHUNK = 256
 
 
 def multi_inputs(w_vpn2kc_multi: torch.Tensor) -> torch.Tensor:
@@ -38,7 +37,7 @@ def multi_inputs(w_vpn2kc_multi: torch.Tensor) -> torch.Tensor:
 
     ``w_vpn2kc_multi (B, n_vpn, M)`` 0/1; ``F`` is the largest fan-in.
     """
-    B, V, M = w_vpn2kc_multi.shape
+    _, V, M = w_vpn2kc_multi.shape
     on = w_vpn2kc_multi.transpose(1, 2) > 0  # (B, M, V)
     F = int(on.sum(-1).max()) if M else 0
     # Stable sort puts the inputs (True) first, in VPN order; the rest are padding.
@@ -182,22 +181,22 @@ class SnapshotMemory(nn.Module):
         """``(N, K)`` float64: the smallest mean squared difference of each of ``views (N, K, P)`` to
         the snapshots of its agent ``agent (N,)`` (``inf`` for an agent with none).
 
-        ``|x - s|^2 = |x|^2 + |s|^2 - 2 x.s`` in one batched float32 product per chunk (every
-        walker's of the same shape, so its result does not depend on the batch).
+        ``|x - s|^2 = |x|^2 + |s|^2 - 2 x.s``; the products in one float32 matrix product per run
+        of walkers of one agent (the homing test's walkers are agent-major), ``(n K, P) @ (P, S_a)``
+        over that agent's own snapshots.
         """
         N, K, P = views.shape
-        S = self.views.shape[1]
         out = torch.full((N, K), float("inf"), dtype=torch.float64)
-        if S == 0:
-            return out
-        held = torch.arange(S)[None, :] < self.count[:, None]  # (A, S)
-        s2 = (self.views * self.views).sum(-1)  # (A, S)
-        for lo in range(0, N, _SNAPSHOT_CHUNK):
-            a, x = agent[lo : lo + _SNAPSHOT_CHUNK], views[lo : lo + _SNAPSHOT_CHUNK].to(torch.float32)
-            d = torch.baddbmm((x * x).sum(-1, keepdim=True) + s2[a][:, None, :], x, self.views[a].transpose(1, 2),
-                              alpha=-2.0)  # (n, K, S): |x|^2 + |s|^2 - 2 x.s  # fmt: skip
-            d = torch.where(held[a][:, None, :], d, float("inf")).amin(-1)
-            out[lo : lo + _SNAPSHOT_CHUNK] = d.clamp_min(0).double() / P
+        agents, counts = torch.unique_consecutive(agent, return_counts=True)
+        lo = 0
+        for a, n in zip(agents.tolist(), counts.tolist()):
+            sl, lo = slice(lo, lo + n), lo + n
+            snaps = self.views[a, : int(self.count[a])]  # (S_a, P)
+            if snaps.shape[0] == 0:
+                continue
+            x = views[sl].reshape(n * K, P).to(torch.float32)
+            d = torch.addmm((x * x).sum(-1, keepdim=True) + (snaps * snaps).sum(-1)[None, :], x, snaps.t(), alpha=-2.0)
+            out[sl] = d.amin(-1).clamp_min(0).view(n, K).double() / P
         return out
 
     @classmethod

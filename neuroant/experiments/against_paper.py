@@ -112,6 +112,15 @@ def _baseline_rows(pm: dict, au: dict) -> list[dict]:
         rows.append(_row("homing success improves with learning walks", "improves",
                          f"{s[0]:.2f} → {s[-1]:.2f} (p = {p:.2g})" if p is not None else f"{s[0]:.2f} → {s[-1]:.2f}",
                          bool(s[-1] > s[0] and (p is None or p < 0.05)), "all releases, first vs last stage, p < 0.05"))
+        first = hm.get("initial_heading", {}).get("1", {})
+        if "2" in first and "4" in first:
+            two, four = first["2"], first["4"]
+            rows.append(_row("after one learning walk ants head home from 2 m but not from 4 m (M. bagoti)",
+                             "2 m: yes; 4 m: no",
+                             f"2 m: R = {two['mean_vector_length']:.2f}, p = {two['p']:.2g}; "
+                             f"4 m: R = {four['mean_vector_length']:.2f}, p = {four['p']:.2g}",
+                             bool(two["p"] < 0.05 and four["p"] >= 0.05),
+                             "V-test towards home of the heading after the first homing.initial_heading_m, after LW1"))
     sec = au["sectors"]
     flat = [n for walk in sec for n in walk]
     if flat:

@@ -21,7 +21,7 @@ def plot_initial_headings(relative_rad: np.ndarray, release_dist_m: np.ndarray, 
     per stage, one column per release distance, each with the mean vector (its length R) and the
     V-test's p.
     """
-    A, S, R = relative_rad.shape
+    S = relative_rad.shape[1]
     dists = [d for d in distances_m if np.any(np.isclose(release_dist_m, d))]
     fig = figure(1.7 * len(dists) + 0.4, 1.8 * S + 0.3)
     edges = np.linspace(-np.pi, np.pi, bins + 1)
@@ -34,7 +34,7 @@ def plot_initial_headings(relative_rad: np.ndarray, release_dist_m: np.ndarray, 
                    color=walk_color(s), alpha=0.75, edgecolor="white", linewidth=0.5)  # fmt: skip
             r = mean_vector_length(a)
             mean = np.arctan2(np.sin(a).mean(), np.cos(a).mean()) if a.size else 0.0
-            ax.annotate("", xy=(mean, r * 0.5), xytext=(0, 0), arrowprops=dict(arrowstyle="->", color="black", lw=1.2))
+            ax.annotate("", xy=(mean, r * 0.5), xytext=(0, 0), arrowprops={"arrowstyle": "->", "color": "black", "lw": 1.2})
             ax.set_theta_zero_location("N")  # home straight up
             ax.set_rlim(0, 0.5)
             ax.set_xticks([0, np.pi / 2, np.pi, 3 * np.pi / 2], ["home", "", "away", ""], fontsize=6)
