@@ -13,6 +13,7 @@ BENCHMARKS = {
     "ring": "neuroant.bench.ring",
     "sim": "neuroant.bench.sim",
     "fit": "neuroant.bench.fit",
+    "compass": "neuroant.bench.compass",
 }
 
 
