@@ -2,14 +2,24 @@
 
 :class:`Eye` prepares a world once (culling, float32 vertex-major coordinates, encoder
 tables) and renders or encodes batches of views with the C kernel (:mod:`neuroant.vision.kernel`)
-or the pure-torch renderer (:mod:`neuroant.vision.render`); the module functions are one-shot
-wrappers.
+or the pure-torch renderer (:mod:`neuroant.vision.render`); the module functions
+(:func:`render_sky`, :func:`zernike_amplitudes`, :func:`zernike_moments`) reuse an Eye per world
+and settings (:func:`cached_eye`).
+
+Threads: with the C kernel the vision layer owns its parallelism (see :mod:`neuroant.vision.kernel`):
+each call renders *and* encodes on :func:`~neuroant.vision.kernel.vision_threads` threads with
+torch at one intra-op thread for the call's duration, so the result is bit for bit the same for
+every thread count and batch, and torch's pool never nests inside the renderer's. The torch
+backend is torch alone (its intra-op threads).
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
+import threading
+from collections import OrderedDict
 
 import torch
 
@@ -21,7 +31,13 @@ from neuroant.vision.geometry import (
     check_positions,
     check_world,
 )
-from neuroant.vision.kernel import RasterKernel, load_kernel, resolve_backend
+from neuroant.vision.kernel import (
+    RasterKernel,
+    load_kernel,
+    resolve_backend,
+    torch_serial,
+    vision_threads,
+)
 from neuroant.vision.render import Stages, coverage_chunks, prepare_vertices, sky_mask
 from neuroant.vision.zernike import check_n_max, encode_coverage, zernike_orders
 
@@ -91,8 +107,11 @@ class Eye:
         # wrap in float64 before the renderer's float32: 1e6 rad cast first is off by ~0.03 rad
         heading_rad = torch.remainder(heading_rad.detach().to(torch.float64) + math.pi, 2 * math.pi) - math.pi
         sky = torch.empty(xy.shape[0], self.spec.n_rows, self.spec.n_cols, dtype=torch.bool)
-        for views, cov in self._coverage_chunks(xy, heading_rad):
+
+        def put(views, cov) -> None:
             sky[views] = sky_mask(cov, self.spec)
+
+        self._each_coverage(xy, heading_rad, put)
         return sky
 
     def amplitudes(self, xy: torch.Tensor) -> torch.Tensor:
@@ -110,10 +129,18 @@ class Eye:
         if heading_rad is not None:
             check_heading(heading_rad, xy.shape[0])
         z = torch.empty(xy.shape[0], self.n_coefficients, dtype=torch.complex64)
-        for views, cov in self._coverage_chunks(xy, None):
+
+        def put(views, cov) -> None:
             z[views] = encode_coverage(cov, self.spec, self.n_max)
+
+        self._each_coverage(xy, None, put)
         if heading_rad is None:
             return z
+        with torch_serial() if self._raster is not None else contextlib.nullcontext():
+            return self._turn(z, heading_rad)
+
+    def _turn(self, z: torch.Tensor, heading_rad: torch.Tensor) -> torch.Tensor:
+        """Allocentric moments z turned to the headings: ``z exp(-i m heading)``."""
         # Separate real ops: torch's complex multiply and float32 cos/sin round differently in
         # their vectorised and scalar (tail) loops, which made a view's moments depend on the
         # batch; cos/sin in float64 rounded to float32 agree between the two.
@@ -121,10 +148,15 @@ class Eye:
         cos, sin = torch.cos(angle).to(torch.float32), torch.sin(angle).to(torch.float32)
         return torch.complex(z.real * cos - z.imag * sin, z.real * sin + z.imag * cos)
 
-    def _coverage_chunks(self, xy: torch.Tensor, heading_rad: torch.Tensor | None):
-        if self._raster is not None:
-            return self._raster.coverage_chunks(xy, heading_rad)
-        return coverage_chunks(self._verts, xy, heading_rad, self.spec, self._stages)
+    def _each_coverage(self, xy: torch.Tensor, heading_rad: torch.Tensor | None, consume) -> None:
+        """``consume(views, Coverage)`` for every part of the batch (C: in the kernel's workers)."""
+        if self._raster is None:  # torch alone: its own intra-op threads
+            for views, cov in coverage_chunks(self._verts, xy, heading_rad, self.spec, self._stages):
+                consume(views, cov)
+            return
+        n_threads = vision_threads()  # read before torch_serial sets torch to one thread
+        with torch_serial():
+            self._raster.run(xy, heading_rad, consume, n_threads)
 
     def _need_full_turn(self) -> None:
         if self.spec.az_fov_deg != 360.0:
@@ -145,6 +177,43 @@ def _warn_far(tri: torch.Tensor) -> None:
                     "x, y from every vertex) for accurate views", far, spacing)
 
 
+#: Eyes kept by :func:`cached_eye` (least recently used dropped).
+EYE_CACHE_SIZE = 4
+_EYES: OrderedDict[tuple, tuple[torch.Tensor, Eye]] = OrderedDict()
+_EYES_LOCK = threading.Lock()
+
+
+def cached_eye(world, eye_height_m: float = 0.01, **settings) -> Eye:
+    """The :class:`Eye` of ``world`` with these settings, built once and reused (the public functions').
+
+    Keyed by the identity of ``world.triangles``, its in-place version counter and the settings:
+    another world, a changed triangle tensor or other settings build a new Eye; the last
+    :data:`EYE_CACHE_SIZE` are kept (with their triangle tensors, so an identity is never reused
+    while cached). ``$NEUROANT_VISION_BACKEND`` is read when an Eye is built.
+    """
+    tri = check_world(world)
+    key = (id(tri), tri._version, tri.data_ptr(), tuple(tri.shape), tri.dtype, float(eye_height_m),
+           tuple(sorted(settings.items())))  # fmt: skip
+    with _EYES_LOCK:
+        hit = _EYES.get(key)
+        if hit is not None and hit[0] is tri:
+            _EYES.move_to_end(key)
+            return hit[1]
+    eye = Eye(world, eye_height_m, **settings)
+    with _EYES_LOCK:
+        _EYES[key] = (tri, eye)
+        _EYES.move_to_end(key)
+        while len(_EYES) > EYE_CACHE_SIZE:
+            _EYES.popitem(last=False)
+    return eye
+
+
+def clear_eye_cache() -> None:
+    """Drop the eyes kept by :func:`cached_eye`."""
+    with _EYES_LOCK:
+        _EYES.clear()
+
+
 def render_sky(
     world,
     xy: torch.Tensor,
@@ -160,7 +229,7 @@ def render_sky(
 
     xy ``(B, 2)`` metres, heading_rad ``(B,)``; see :class:`Eye` and :meth:`Eye.sky`.
     """
-    eye = Eye(
+    eye = cached_eye(
         world, eye_height_m, deg_per_px=deg_per_px, el_min_deg=el_min_deg, el_max_deg=el_max_deg, az_fov_deg=az_fov_deg
     )
     return eye.sky(xy, heading_rad)
@@ -182,7 +251,7 @@ def zernike_amplitudes(
     independent of heading; ~4% relative L1 from the reference's amplitudes, which themselves
     scatter by ~7% with heading.
     """
-    eye = Eye(world, eye_height_m, deg_per_px=deg_per_px, el_min_deg=el_min_deg, el_max_deg=el_max_deg, n_max=n_max)
+    eye = cached_eye(world, eye_height_m, deg_per_px=deg_per_px, el_min_deg=el_min_deg, el_max_deg=el_max_deg, n_max=n_max)
     return eye.amplitudes(xy)
 
 
@@ -202,5 +271,5 @@ def zernike_moments(
     ``abs`` equals :func:`zernike_amplitudes` for every heading; ``angle`` (deg) matches the
     reference's ``zm_phase_deg`` up to its pixel noise. See :meth:`Eye.moments`.
     """
-    eye = Eye(world, eye_height_m, deg_per_px=deg_per_px, el_min_deg=el_min_deg, el_max_deg=el_max_deg, n_max=n_max)
+    eye = cached_eye(world, eye_height_m, deg_per_px=deg_per_px, el_min_deg=el_min_deg, el_max_deg=el_max_deg, n_max=n_max)
     return eye.moments(xy, heading_rad)

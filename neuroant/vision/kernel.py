@@ -1,13 +1,29 @@
-"""C backend of the sky renderer: ``_raster.c``, compiled on first use and run on view chunks in threads.
+"""C backend of the sky renderer: ``_raster.c``, compiled on first use, run by the vision layer's threads.
 
 The kernel computes what :func:`neuroant.vision.render.coverage_chunks` computes, op for op in
 float32 (atan2/atan in double, rounded to float; torch's are within 1 ulp): on the 160 reference
-poses its sky masks equal the torch renderer's pixel for pixel, at ~150-200 us per view and core
+poses its sky masks equal the torch renderer's pixel for pixel, at ~80-90 us per view and core
 (World.mat) instead of ~1,100. It is built with the system C compiler (``$CC``, else ``cc``;
 ~1-2 s) into a cache directory (``$NEUROANT_CACHE_DIR``, else ``$XDG_CACHE_HOME/neuroant``, else
 ``~/.cache/neuroant``) under a name keyed by the source, compiler, flags and platform, and loaded
-once per process. Views are split among ``torch.get_num_threads()`` threads (ctypes releases the
-GIL); each view is computed alone, so results depend neither on the batch nor on the threads.
+once per process.
+
+Threads: one owner of parallelism. :meth:`RasterKernel.run` cuts a batch into tasks of views;
+each task renders its views into a per-thread scratch buffer *and* hands them, grouped by first
+covered row, to the caller's consumer (the Zernike encoder, or the sky mask) in the same thread.
+The tasks run on :func:`vision_threads` threads (``$NEUROANT_VISION_THREADS``, else
+``torch.get_num_threads()``, at most the usable cores): the caller plus workers of one
+persistent, process-wide pool, each taking the next task when done (a thread slowed by another
+process takes fewer). Torch runs at one intra-op thread for the call (:func:`torch_serial`).
+
+Why: before, the kernel's Python threads rendered and the encoder's ~20 medium torch ops then
+ran on torch's OpenMP team. With a core busy with another process every one of those ops waited
+for a descheduled team thread, and 2 threads fell to 430 views/s against 3,600 at 1 thread
+(batch 512, World.mat; ``python -m neuroant.bench vision --threads 1,2 --busy``). Now the
+threads do not spin or wait on each other (a thread waits only for the next task), and the
+encoding runs in parallel too. Each view is rendered alone and each row bucket is encoded with
+the same op sequence whatever the batch or task, so results are bit for bit the same for every
+thread count and batch (tested).
 
 Backends (``Eye(..., backend=)``): ``"c"`` needs the kernel (:class:`KernelUnavailableError`
 otherwise); ``"torch"`` is the pure-torch renderer; ``"auto"`` (default) takes
@@ -17,15 +33,19 @@ builds, else torch after a RuntimeWarning naming the reason.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import functools
 import hashlib
+import itertools
 import os
 import platform
 import shutil
 import subprocess
 import tempfile
+import threading
 import warnings
+from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -41,10 +61,13 @@ _SOURCE = Path(__file__).with_name("_raster.c")
 # every machine. -fno-math-errno and -fno-trapping-math change no result (errno and FP exception
 # flags are never read); they let sqrtf inline and the vertex loop's selects vectorise.
 _FLAGS = ("-O3", "-std=c99", "-fPIC", "-shared", "-ffp-contract=off", "-fno-math-errno", "-fno-trapping-math")
-# Pixels (views x columns x rows) of coverage counts per chunk: 8 MB of float32 (64 full views)
-# stay in cache for the encoder.
+# Pixels (views x columns x rows) of coverage counts per task at most: 8 MB of float32.
 _MAX_CHUNK_PIXELS = 1 << 21
+# Views per task at most: the scratch counts (~130 kB a view) stay in cache for the encoder,
+# while the encoder's per-call overhead (~20 small torch ops) is shared by enough views.
+_MAX_TASK_VIEWS = 16
 _TASKS_PER_THREAD = 4
+THREADS_ENV = "NEUROANT_VISION_THREADS"
 # Encoded rows start at a multiple of this (see RasterKernel.coverage_chunks).
 _ROW_BUCKET = 8
 
@@ -152,6 +175,113 @@ def _warn_fallback(cc: str, where: str) -> None:
     )
 
 
+def usable_cores() -> int:
+    """CPUs this process may run on (its affinity mask, where the platform has one)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def vision_threads() -> int:
+    """Threads the vision layer renders and encodes on: ``$NEUROANT_VISION_THREADS`` if set, else
+    ``torch.get_num_threads()`` (the caller's thread budget), at most the usable cores."""
+    raw = os.environ.get(THREADS_ENV, "").strip()
+    if raw:
+        try:
+            n = int(raw)
+        except ValueError:
+            n = 0
+        if n < 1:
+            raise VisionInputError(f"{THREADS_ENV} must be a positive integer, got {raw!r}")
+        return n
+    return max(1, min(torch.get_num_threads(), usable_cores()))
+
+
+_POOL_LOCK = threading.Lock()
+_POOL: tuple[int, int, ThreadPoolExecutor] | None = None
+
+
+def _shared_pool(n_workers: int) -> ThreadPoolExecutor:
+    """The process's pool of at least ``n_workers`` render workers, kept between calls and shared
+    by every kernel; grown (never shrunk: fewer threads run fewer runners) or rebuilt after a fork."""
+    global _POOL
+    with _POOL_LOCK:
+        if _POOL is None or _POOL[0] != os.getpid() or _POOL[1] < n_workers:
+            if _POOL is not None and _POOL[0] == os.getpid():
+                _POOL[2].shutdown(wait=False)
+            _POOL = (os.getpid(), n_workers, ThreadPoolExecutor(n_workers, thread_name_prefix="neuroant-vision"))
+        return _POOL[2]
+
+
+def _run_tasks(tasks: Iterator[Callable[[], None]], n_threads: int) -> None:
+    """Run the tasks on ``n_threads`` threads: the caller and ``n_threads - 1`` pool workers, each
+    taking the next task when done with one (a thread slowed by another process takes fewer)."""
+    lock, errors = threading.Lock(), []
+
+    def runner() -> None:
+        while not errors:
+            with lock:
+                task = next(tasks, None)
+            if task is None:
+                return
+            try:
+                task()
+            except BaseException as err:  # noqa: BLE001 -- re-raised by the caller
+                errors.append(err)
+
+    helpers = [_shared_pool(n_threads - 1).submit(runner) for _ in range(n_threads - 1)] if n_threads > 1 else []
+    runner()
+    for h in helpers:
+        h.result()
+    if errors:
+        raise errors[0]
+
+
+_LOCAL = threading.local()
+
+
+def _scratch(n_views: int, n_rows: int, n_cols: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """This thread's count and first-row buffers for ``n_views`` views (grown, never shrunk):
+    reused, they are not page-faulted in again for every task."""
+    size = n_views * n_rows * n_cols
+    counts, row_min = getattr(_LOCAL, "counts", None), getattr(_LOCAL, "row_min", None)
+    if counts is None or counts.numel() < size:
+        _LOCAL.counts = counts = torch.empty(size)
+    if row_min is None or row_min.numel() < n_views:
+        _LOCAL.row_min = row_min = torch.empty(n_views, dtype=torch.int32)
+    return counts[:size].view(n_views, n_rows, n_cols), row_min[:n_views]
+
+
+_SERIAL_LOCK = threading.Lock()
+_SERIAL_DEPTH = 0
+_SERIAL_SAVED = 1
+
+
+@contextlib.contextmanager
+def torch_serial() -> Iterator[None]:
+    """Torch at one intra-op thread for the duration (re-entrant, thread-safe; restored after).
+
+    The vision layer owns its parallelism: its workers run the encoder's torch ops, which must
+    not start torch's OpenMP team inside them. ``torch.set_num_threads`` is process-wide, so
+    other threads' torch ops also run on one thread while a vision call is in progress.
+    """
+    global _SERIAL_DEPTH, _SERIAL_SAVED
+    with _SERIAL_LOCK:
+        if _SERIAL_DEPTH == 0:
+            _SERIAL_SAVED = torch.get_num_threads()
+            if _SERIAL_SAVED != 1:
+                torch.set_num_threads(1)
+        _SERIAL_DEPTH += 1
+    try:
+        yield
+    finally:
+        with _SERIAL_LOCK:
+            _SERIAL_DEPTH -= 1
+            if _SERIAL_DEPTH == 0 and _SERIAL_SAVED != 1:
+                torch.set_num_threads(_SERIAL_SAVED)
+
+
 def _float32(value: float) -> float:
     return float(torch.tensor(value, dtype=torch.float32))
 
@@ -177,14 +307,17 @@ class RasterKernel:
         )
         self._px_per_rad = _float32(180.0 / torch.pi / spec.deg_per_px)
         self._row_top = _float32(spec.el_max_deg / spec.deg_per_px)
-        self._pool: tuple[int, int, ThreadPoolExecutor] | None = None
 
-    def coverage_chunks(self, xy: torch.Tensor, heading_rad: torch.Tensor | None):
-        """Yield ``(views, Coverage)`` as :func:`neuroant.vision.render.coverage_chunks` does.
+    def run(self, xy: torch.Tensor, heading_rad: torch.Tensor | None, consume: Callable, n_threads: int) -> None:
+        """Render the views and call ``consume(views, Coverage)`` on each task's coverage, in its worker.
 
-        ``views`` is a slice or an index tensor. Each view's rows start at its first covered row
-        rounded down to a multiple of _ROW_BUCKET (views grouped by it): encodings, whose float
-        rounding depends on the number of rows, then do not depend on the other views.
+        ``views`` is a slice or an index tensor of the batch. The batch is cut into tasks of at
+        most _MAX_TASK_VIEWS views, at least _TASKS_PER_THREAD per thread, run by the caller and
+        ``n_threads - 1`` pool workers (:func:`_run_tasks`). Each view's rows start at its first covered row rounded down
+        to a multiple of _ROW_BUCKET (a task's views grouped by it): encodings, whose float
+        rounding depends on the number of rows, then depend neither on the other views nor on
+        the tasks. ``consume`` must not keep ``Coverage.counts`` (a per-thread scratch buffer).
+        Call it with torch at one thread (:func:`torch_serial`): workers run torch ops.
         """
         xy = xy.detach().to(torch.float32).contiguous()
         if heading_rad is not None:
@@ -192,47 +325,38 @@ class RasterKernel:
         b, spec = xy.shape[0], self.spec
         n_sky = spec.n_sky_rows
         if self._tri.shape[1] == 0 or n_sky == 0 or b == 0:
-            yield slice(0, b), Coverage(torch.zeros(b, spec.n_cols, 0), n_sky)
+            consume(slice(0, b), Coverage(torch.zeros(b, spec.n_cols, 0), n_sky))
             return
-        chunk = max(1, _MAX_CHUNK_PIXELS // (spec.n_cols * n_sky))
-        for s in range(0, b, chunk):
-            h = None if heading_rad is None else heading_rad[s : s + chunk]
-            counts, row_min = self._coverage(xy[s : s + chunk], h)
-            row0 = row_min.div(_ROW_BUCKET, rounding_mode="floor").mul_(_ROW_BUCKET)
-            buckets = torch.unique(row0).tolist()
-            if len(buckets) == 1:
-                r = buckets[0]
-                yield slice(s, s + counts.shape[0]), Coverage(counts[:, r:].transpose(1, 2), r)
-                continue
-            for r in buckets:
-                idx = (row0 == r).nonzero().squeeze(1)
-                yield idx + s, Coverage(counts.index_select(0, idx)[:, r:].transpose(1, 2), r)
+        per_task = max(1, min(_MAX_TASK_VIEWS, _MAX_CHUNK_PIXELS // (spec.n_cols * n_sky)))
+        n_tasks = -(-b // per_task)
+        if n_threads > 1:
+            n_tasks = max(n_tasks, min(b, _TASKS_PER_THREAD * n_threads))
+        bounds = [b * i // n_tasks for i in range(n_tasks + 1)]
+        tasks = iter([functools.partial(self._task, xy, heading_rad, lo, hi, consume) for lo, hi in itertools.pairwise(bounds)])
+        _run_tasks(tasks, min(n_threads, n_tasks))
 
-    def _coverage(self, xy: torch.Tensor, heading_rad: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
-        """Counts ``(b, n_sky_rows, n_cols)`` float32 (rows outer: the kernel's cumulative sum
-        vectorises across columns) and each view's first covered row ``(b,)`` int32."""
-        b, spec = xy.shape[0], self.spec
-        counts = torch.empty(b, spec.n_sky_rows, spec.n_cols)
-        row_min = torch.empty(b, dtype=torch.int32)
-        n_threads = max(1, min(torch.get_num_threads(), b))
-        if n_threads == 1:
-            status = [self._run(xy, heading_rad, counts, row_min, 0, b)]
-        else:
-            # A few view ranges per thread: a thread slowed by another process takes fewer.
-            n_tasks = min(b, _TASKS_PER_THREAD * n_threads)
-            bounds = [b * i // n_tasks for i in range(n_tasks + 1)]
-            pool = self._executor(n_threads)
-            ranges = zip(bounds[:-1], bounds[1:])
-            tasks = [pool.submit(self._run, xy, heading_rad, counts, row_min, lo, hi) for lo, hi in ranges]
-            status = [task.result() for task in tasks]
-        if any(s != 0 for s in status):
+    def _task(self, xy, heading_rad, lo: int, hi: int, consume: Callable) -> None:
+        """Views [lo, hi): counts into this thread's scratch, then consume them by row bucket."""
+        spec, n = self.spec, hi - lo
+        counts, row_min = _scratch(n, spec.n_sky_rows, spec.n_cols)
+        if self._run(xy, heading_rad, counts, row_min, lo, hi) != 0:
             raise MemoryError("neuroant.vision C kernel: out of memory for its scratch buffers")
-        return counts, row_min
+        row0 = row_min.div(_ROW_BUCKET, rounding_mode="floor").mul_(_ROW_BUCKET)
+        buckets = torch.unique(row0).tolist()
+        if len(buckets) == 1:
+            r = buckets[0]
+            consume(slice(lo, hi), Coverage(counts[:, r:].transpose(1, 2), r))
+            return
+        for r in buckets:
+            idx = (row0 == r).nonzero().squeeze(1)
+            consume(idx + lo, Coverage(counts.index_select(0, idx)[:, r:].transpose(1, 2), r))
 
     def _run(self, xy, heading_rad, counts, row_min, lo: int, hi: int) -> int:
-        """Views [lo, hi) into their slices of ``counts`` and ``row_min`` (the GIL is released)."""
+        """Views [lo, hi) into ``counts`` ``(hi - lo, n_sky_rows, n_cols)`` float32 (rows outer: the
+        kernel's cumulative sum vectorises across columns) and each view's first covered row
+        ``row_min`` ``(hi - lo,)`` int32; 0, or nonzero when out of memory (the GIL is released)."""
         spec = self.spec
-        f32, i32 = 4, 4
+        f32 = 4
         return self._fn(
             self._vx.data_ptr(),
             self._vy.data_ptr(),
@@ -250,15 +374,6 @@ class RasterKernel:
             self._row_top,
             self._min_area_cw,
             _MIN_AREA_CCW,
-            counts.data_ptr() + f32 * spec.n_sky_rows * spec.n_cols * lo,
-            row_min.data_ptr() + i32 * lo,
+            counts.data_ptr(),
+            row_min.data_ptr(),
         )
-
-    def _executor(self, n_threads: int) -> ThreadPoolExecutor:
-        """A pool of n_threads workers, kept between calls (rebuilt after a fork or a new count)."""
-        key = (os.getpid(), n_threads)
-        if self._pool is None or self._pool[:2] != key:
-            if self._pool is not None and self._pool[0] == key[0]:
-                self._pool[2].shutdown(wait=False)
-            self._pool = (*key, ThreadPoolExecutor(n_threads, thread_name_prefix="neuroant-raster"))
-        return self._pool[2]
