@@ -1,11 +1,16 @@
 """Vision benchmark: views/s of render + Zernike amplitudes, and the amplitude-grid error.
 
-``python -m neuroant.bench vision [--world PATH] [--batches 1,64,512] [--runs 5] [--threads 2]
-[--backend auto|c|torch] [--grid-error] [--compile]``. Positions are uniform within 3 m of the
-nest (the learning-walk area), seeded. Each figure is the median of ``--runs`` timed runs after
-one warm-up run; the CPU time per view is printed too, because the machine is shared and wall
-time is noisy. ``--backend`` picks the renderer (default ``auto``: the C kernel if it builds);
-the one that ran is printed.
+``python -m neuroant.bench vision [--world PATH] [--batch 1,64,512] [--threads 1,2] [--busy]
+[--runs 5] [--backend auto|c|torch] [--sky] [--grid-error] [--compile]``. Positions are uniform
+within 3 m of the nest (the learning-walk area), seeded. Warm and in-process: one warm-up call
+per setting, then ``--runs`` rounds, each timing every (threads, batch) once, interleaved, so
+every setting sees the same load; each figure is the median over the rounds (views/s of wall
+time, and CPU microseconds per view of this process). ``--threads`` are torch thread counts
+(``torch.set_num_threads``): the vision layer's budget unless ``$NEUROANT_VISION_THREADS`` is set.
+``--busy`` repeats the table with a competing busy process (a Python loop, pinned nowhere,
+started and stopped by the benchmark), the "one core busy" case. The load average is printed
+before and after. ``--backend`` picks the renderer (default ``auto``: the C kernel if it
+builds); the one that ran is printed. ``--sky`` also times sky masks only (``Eye.sky``).
 
 ``--compile`` also builds ``Eye(world, compile=True, backend="torch")``, prints its first-call
 (compile) time separately (cold or warm depending on inductor's on-disk cache,
@@ -17,6 +22,8 @@ from __future__ import annotations
 
 import argparse
 import math
+import multiprocessing as mp
+import os
 import statistics
 import time
 from pathlib import Path
@@ -90,37 +97,91 @@ def _compare_compiled(world, eye, batches: list[int], runs: int) -> None:
         )
 
 
+def _spin() -> None:
+    while True:
+        pass
+
+
+class _Busy:
+    """A competing process spinning one core while in the ``with`` block (started, then stopped)."""
+
+    def __enter__(self):
+        ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else mp.get_context("spawn")
+        self.proc = ctx.Process(target=_spin, daemon=True)
+        self.proc.start()
+        time.sleep(0.5)  # let it start spinning
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.proc.terminate()
+        self.proc.join()
+
+
+def _ints(text: str) -> list[int]:
+    return [int(v) for v in text.split(",") if v.strip()]
+
+
+def _table(eye, threads: list[int], batches: list[int], runs: int, sky: bool) -> dict:
+    """{(what, threads, batch): (median views/s, median us CPU/view)}; rounds interleave settings."""
+    calls = {}
+    for b in batches:
+        xy = _positions(b, 3.0, seed=b)
+        heading = torch.zeros(b)
+        calls[("amplitudes", b)] = (lambda xy=xy: eye.amplitudes(xy))
+        if sky:
+            calls[("sky", b)] = (lambda xy=xy, h=heading: eye.sky(xy, h))
+    rates: dict = {}
+    for n in threads:  # warm-up: every setting once
+        torch.set_num_threads(n)
+        for fn in calls.values():
+            fn()
+    for _ in range(runs):
+        for n in threads:
+            torch.set_num_threads(n)
+            for (what, b), fn in calls.items():
+                w, c = time.perf_counter(), time.process_time()
+                fn()
+                wall, cpu = time.perf_counter() - w, time.process_time() - c
+                rates.setdefault((what, n, b), []).append((b / wall, 1e6 * cpu / b))
+    return {k: (statistics.median(r for r, _ in v), statistics.median(c for _, c in v)) for k, v in rates.items()}
+
+
+def _print_table(results: dict, busy: bool) -> None:
+    for (what, n, b), (rate, cpu) in results.items():
+        print(f"  {what:10s} {('yes' if busy else 'no'):>4} {n:7d} {b:5d} {rate:9.0f} {cpu:12.0f}")
+
+
 def main(argv: list[str] | None = None) -> int:
     from neuroant.vision import AmplitudeGrid, Eye
 
     p = argparse.ArgumentParser(prog="python -m neuroant.bench vision", description=__doc__.splitlines()[0])
     p.add_argument("--world", default=None, help=f"World.mat path (default {DEFAULT_WORLD})")
-    p.add_argument("--batches", default="1,64,512", help="comma-separated batch sizes")
-    p.add_argument("--runs", type=int, default=5, help="timed runs per figure (median)")
-    p.add_argument("--threads", type=int, default=2, help="torch.set_num_threads")
+    p.add_argument("--batch", "--batches", dest="batch", default="1,64,512", help="comma-separated batch sizes")
+    p.add_argument("--runs", type=int, default=5, help="timed rounds per figure (median)")
+    p.add_argument("--threads", default="1,2", help="comma-separated torch thread counts")
+    p.add_argument("--busy", action="store_true", help="also measure with a competing busy process")
     p.add_argument("--backend", choices=("auto", "c", "torch"), default="auto", help="renderer (default auto)")
+    p.add_argument("--sky", action="store_true", help="also time sky masks only (Eye.sky)")
     p.add_argument("--grid-error", action="store_true", help="also measure AmplitudeGrid error vs direct")
     p.add_argument("--compile", action="store_true", help="also time Eye(world, compile=True)")
     args = p.parse_args(argv)
-    torch.set_num_threads(args.threads)
+    threads, batches = _ints(args.threads), _ints(args.batch)
     world, source = _load_world(args.world)
     eye = Eye(world, backend=args.backend)
-    print(f"world: {source} ({world.triangles.shape[0]} triangles); threads: {args.threads}; runs: {args.runs}")
+    print(f"world: {source} ({world.triangles.shape[0]} triangles); torch threads: {threads}; runs: {args.runs}; "
+          f"cores: {os.cpu_count()}; load average before: {os.getloadavg()[0]:.2f}")  # fmt: skip
     print(f"backend: {eye.backend} ran (--backend {args.backend}; Eye's default is auto: the C kernel if it builds)")
-    print("render + 81 Zernike amplitudes (Eye.amplitudes), positions within 3 m of the nest")
-    best = 0.0
-    for b in [int(s) for s in args.batches.split(",")]:
-        xy = _positions(b, 3.0, seed=b)
-        wall, cpu = _time(lambda: eye.amplitudes(xy), args.runs)
-        best = max(best, b / wall)
-        print(f"  batch {b:5d}: {b / wall:8.0f} views/s   ({1e6 * cpu / b:7.0f} us CPU/view)")
-        heading = torch.zeros(b)
-        wall, cpu = _time(lambda: eye.sky(xy, heading), args.runs)
-        print(f"  batch {b:5d}: {b / wall:8.0f} views/s sky mask only ({1e6 * cpu / b:7.0f} us CPU/view)")
-    print(f"best render + amplitudes: {best:.0f} views/s")
+    print("render + 81 Zernike amplitudes (Eye.amplitudes), positions within 3 m of the nest; medians")
+    print(f"  {'what':10s} {'busy':>4} {'threads':>7} {'batch':>5} {'views/s':>9} {'us CPU/view':>12}")
+    _print_table(_table(eye, threads, batches, args.runs, args.sky), busy=False)
+    if args.busy:
+        with _Busy():
+            _print_table(_table(eye, threads, batches, args.runs, args.sky), busy=True)
+    print(f"load average after: {os.getloadavg()[0]:.2f}")
+    torch.set_num_threads(threads[-1])
     if args.compile:
         eager = eye if eye.backend == "torch" else Eye(world, backend="torch")  # compiled vs eager torch
-        _compare_compiled(world, eager, [int(s) for s in args.batches.split(",")], args.runs)
+        _compare_compiled(world, eager, batches, args.runs)
 
     grid = AmplitudeGrid(eye, 0.02)
     xy = _positions(512, 0.3, seed=7)
@@ -137,3 +198,7 @@ def main(argv: list[str] | None = None) -> int:
             rel = (approx - direct).abs().sum(1) / direct.abs().sum(1)
             print(f"  spacing {spacing:5.3f} m: median {rel.median():.4f}  max {rel.max():.4f}")
     return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
