@@ -10,9 +10,20 @@ import pytest
 import torch
 
 import neuroant.vision.eye as eye_module
-import neuroant.vision.kernel as kernel
-from neuroant.vision import Eye, VisionInputError, render_sky, zernike_amplitudes, zernike_moments
-from neuroant.vision.kernel import KernelUnavailableError, load_kernel, torch_serial, vision_threads
+from neuroant.vision import (
+    Eye,
+    VisionInputError,
+    kernel,
+    render_sky,
+    zernike_amplitudes,
+    zernike_moments,
+)
+from neuroant.vision.kernel import (
+    KernelUnavailableError,
+    load_kernel,
+    torch_serial,
+    vision_threads,
+)
 from neuroant.world import World
 
 

@@ -341,14 +341,14 @@ class RasterKernel:
         counts, row_min = _scratch(n, spec.n_sky_rows, spec.n_cols)
         if self._run(xy, heading_rad, counts, row_min, lo, hi) != 0:
             raise MemoryError("neuroant.vision C kernel: out of memory for its scratch buffers")
-        row0 = row_min.div(_ROW_BUCKET, rounding_mode="floor").mul_(_ROW_BUCKET)
-        buckets = torch.unique(row0).tolist()
+        row0 = [r - r % _ROW_BUCKET for r in row_min.tolist()]  # rows are >= 0
+        buckets = sorted(set(row0))
         if len(buckets) == 1:
             r = buckets[0]
             consume(slice(lo, hi), Coverage(counts[:, r:].transpose(1, 2), r))
             return
         for r in buckets:
-            idx = (row0 == r).nonzero().squeeze(1)
+            idx = torch.tensor([i for i, v in enumerate(row0) if v == r], dtype=torch.int64)
             consume(idx + lo, Coverage(counts.index_select(0, idx)[:, r:].transpose(1, 2), r))
 
     def _run(self, xy, heading_rad, counts, row_min, lo: int, hi: int) -> int:

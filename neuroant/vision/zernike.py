@@ -54,16 +54,28 @@ def encode_sky(sky: torch.Tensor, spec: PanoramaSpec, n_max: int = 16) -> torch.
 
 def encode_coverage(cov: Coverage, spec: PanoramaSpec, n_max: int = 16) -> torch.Tensor:
     """As :func:`encode_sky`, from allocentric coverage counts (sky = no piece covers the pixel)."""
-    a_re, a_im, fourier = _fast_tables(spec.n_rows, spec.n_circle, n_max)
     n_sky, row0 = spec.n_sky_rows, cov.row0
-    m = _orders(n_max)[1]
+    fourier, index, a, const_re, const_im = _coverage_tables(spec.n_rows, spec.n_circle, n_max, n_sky, row0)
     # sum_c sky e^{i m theta_c} = C [m = 0] - sum_c covered e^{i m theta_c} on the sky rows.
-    full = (m == 0).to(torch.float32) * spec.n_circle
+    s = torch.matmul(fourier, cov.counts.clamp_max(1.0))  # (B, 2 (n_max + 1), n_sky - row0)
+    # _contract's four products and sums in one op each: p[:, i, j] = (S_cos, S_sin)[i] . (A_re, A_im)[j]
+    # (the same products, each summed over the same contiguous rows: the same bits).
+    b = s.shape[0]
+    p = (s[:, index, :].view(b, 2, 1, a.shape[1], s.shape[2]) * a).sum(4)  # (B, 2, 2, K)
+    return torch.complex(const_re - (p[:, 0, 0] - p[:, 1, 1]), const_im - (p[:, 1, 0] + p[:, 0, 1]))
+
+
+@functools.lru_cache(maxsize=64)
+def _coverage_tables(n_rows: int, n_circle: int, n_max: int, n_sky: int, row0: int):
+    """encode_coverage's per-(grid, first row) constants: the Fourier table, the (cos, sin) row
+    index of every coefficient, A (2, K, rows) for the rows row0..n_sky, and the sky constants."""
+    a_re, a_im, fourier = _fast_tables(n_rows, n_circle, n_max)
+    m = _orders(n_max)[1]
+    full = (m == 0).to(torch.float32) * n_circle
     const_re = full * a_re[:, :n_sky].sum(1)
     const_im = full * a_im[:, :n_sky].sum(1)
-    s = torch.matmul(fourier, cov.counts.clamp_max(1.0))  # (B, 2 (n_max + 1), n_sky - row0)
-    z = _contract(s, a_re[:, row0:n_sky], a_im[:, row0:n_sky], n_max)
-    return torch.complex(const_re - z.real, const_im - z.imag)
+    a = torch.stack([a_re[:, row0:n_sky], a_im[:, row0:n_sky]]).contiguous()
+    return fourier, torch.cat([m, m + n_max + 1]), a, const_re, const_im
 
 
 def _contract(s: torch.Tensor, a_re: torch.Tensor, a_im: torch.Tensor, n_max: int) -> torch.Tensor:
