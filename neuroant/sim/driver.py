@@ -44,7 +44,9 @@ class Trace(NamedTuple):
 
 
 class _Records:
-    """Preallocated ``(t_max + 1, B, ...)`` buffers, written one time point at a time."""
+    """Preallocated ``(t_max + 1, B, ...)`` buffers: the start written at once; each step's tensors
+    are kept (references, no copy) and written in one op per record when the walk ends, instead
+    of ~13 small ops per step (the same values, selected and copied the same way)."""
 
     def __init__(self, t_max: int, state: WalkState, n_cues: int):
         B, dt = state.xy_m.shape[0], state.xy_m.dtype
@@ -60,25 +62,49 @@ class _Records:
         b["xy_m"][0], b["heading_rad"][0] = state.xy_m.detach(), state.heading_rad.detach()
         b["pi_xy_m"][0] = state.pi.home_xy_m.detach()
         b["step_kind"][0], b["active"][0], b["r_mbon"][0] = STEP_START, True, float("nan")
+        self._rows: list[tuple] = []
 
     def write(self, i: int, state: WalkState, plan: Plan, percept, out: StepOutput) -> None:
-        b, a, lv = self.buf, plan.active, out.lv
-        b["xy_m"][i], b["heading_rad"][i] = state.xy_m.detach(), state.heading_rad.detach()
-        b["pi_xy_m"][i] = state.pi.home_xy_m.detach()
-        b["step_kind"][i] = torch.where(a, plan.kind, STEP_DONE).to(torch.int8)
-        b["active"][i] = a
-        b["weights"][i] = torch.where(a[:, None], lv.weights_norm.detach(), 0.0)
-        b["offset_rad"][i] = torch.where(a, lv.offset_rad.detach(), 0.0)
-        b["offset_v_rad"][i] = torch.where(a, lv.offset_v_rad.detach(), 0.0)
-        b["r_mbon"][i] = torch.where(a, percept.r_mbon.detach(), 0.0)
-        for name, v in out.extras.items():
-            if name not in b:  # floats start as NaN (no value), flags as False
-                fill = float("nan") if v.is_floating_point() else 0
-                b[name] = torch.full((b["active"].shape[0],) + tuple(v.shape), fill, dtype=v.dtype)
-            b[name][i] = v.detach()
+        """Keep time point ``i`` (consecutive calls write consecutive ``i``)."""
+        lv = out.lv
+        self._rows.append((
+            i, state.xy_m.detach(), state.heading_rad.detach(), state.pi.home_xy_m.detach(), plan.active, plan.kind,
+            lv.weights_norm.detach(), lv.offset_rad.detach(), lv.offset_v_rad.detach(), percept.r_mbon.detach(),
+            {name: v.detach() for name, v in out.extras.items()},
+        ))  # fmt: skip
+
+    def _flush(self) -> None:
+        """Write the kept time points into the buffers."""
+        rows, self._rows = self._rows, []
+        if not rows:
+            return
+        b, i0 = self.buf, rows[0][0]
+        at = slice(i0, i0 + len(rows))
+        cols = list(zip(*rows))
+        a = torch.stack(cols[4])
+        b["xy_m"][at], b["heading_rad"][at] = torch.stack(cols[1]), torch.stack(cols[2])
+        b["pi_xy_m"][at] = torch.stack(cols[3])
+        b["step_kind"][at] = torch.where(a, torch.stack(cols[5]), STEP_DONE).to(torch.int8)
+        b["active"][at] = a
+        b["weights"][at] = torch.where(a[..., None], torch.stack(cols[6]), 0.0)
+        b["offset_rad"][at] = torch.where(a, torch.stack(cols[7]), 0.0)
+        b["offset_v_rad"][at] = torch.where(a, torch.stack(cols[8]), 0.0)
+        b["r_mbon"][at] = torch.where(a, torch.stack(cols[9]), 0.0)
+        extras: dict[str, tuple[list[int], list[torch.Tensor]]] = {}
+        for row in rows:
+            for name, v in row[10].items():
+                if name not in b:  # floats start as NaN (no value), flags as False
+                    fill = float("nan") if v.is_floating_point() else 0
+                    b[name] = torch.full((b["active"].shape[0],) + tuple(v.shape), fill, dtype=v.dtype)
+                times, values = extras.setdefault(name, ([], []))
+                times.append(row[0])
+                values.append(v)
+        for name, (times, values) in extras.items():
+            b[name][torch.tensor(times)] = torch.stack(values).to(b[name].dtype)
 
     def trimmed(self, n_steps: torch.Tensor) -> dict[str, torch.Tensor]:
         """Cut to the longest agent's steps + 1; poses after an agent's end repeat its final value."""
+        self._flush()
         T = int(n_steps.max()) + 1
         out = {k: v[:T] for k, v in self.buf.items()}
         after = torch.arange(T)[:, None] > n_steps[None, :]

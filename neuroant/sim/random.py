@@ -70,14 +70,8 @@ def von_mises(keys: torch.Tensor, counter_: int, kappa: float | torch.Tensor, n_
 def von_mises_from_uniform(u: torch.Tensor, kappa: float | torch.Tensor) -> torch.Tensor:
     """``(B,)`` von Mises(0, kappa) draws from ``u (B, 3 n)`` uniforms (:func:`von_mises`'s transform)."""
     B, n = u.shape[0], u.shape[1] // 3
-    kappa = torch.as_tensor(kappa, dtype=u.dtype).expand(B)
-    if bool((kappa < 0).any()):
-        raise ValueError("von Mises kappa must be >= 0")
+    k, r, uniform_circle = _von_mises_constants(kappa, B, u.dtype)
     u = u.reshape(B, n, 3)
-    k = kappa.clamp_min(1e-8)[:, None]
-    tau = 1.0 + torch.sqrt(1.0 + 4.0 * k * k)
-    rho = (tau - torch.sqrt(2.0 * tau)) / (2.0 * k)
-    r = (1.0 + rho * rho) / (2.0 * rho)
     z = torch.cos(torch.pi * u[..., 0])
     f = (1.0 + r * z) / (r + z)
     c = k * (r - f)
@@ -87,7 +81,39 @@ def von_mises_from_uniform(u: torch.Tensor, kappa: float | torch.Tensor) -> torc
     first = accept.to(torch.int8).argmax(dim=1)
     out = theta.gather(1, first[:, None])[:, 0]
     # kappa -> 0 is the uniform circle: Best-Fisher degenerates there, so draw it directly.
-    return torch.where(kappa < 1e-6, torch.pi * (2.0 * u[:, 0, 0] - 1.0), out)
+    return torch.where(uniform_circle, torch.pi * (2.0 * u[:, 0, 0] - 1.0), out)
+
+
+_VM_CACHE: dict[tuple, tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = {}
+
+
+def _von_mises_constants(kappa: float | torch.Tensor, B: int, dtype: torch.dtype):
+    """``(k (B, 1), r (B, 1), kappa < 1e-6 (B,))`` of Best & Fisher's sampler; checks kappa >= 0.
+
+    A walk draws with one kappa every step: for a scalar kappa (a float or a 0-d tensor without
+    gradient) they are computed once per (kappa, B, dtype) and reused (the same ops on the same
+    values: the same bits).
+    """
+    scalar = isinstance(kappa, float) or (
+        isinstance(kappa, torch.Tensor) and kappa.dim() == 0 and not kappa.requires_grad
+    )
+    key = (float(kappa), B, dtype) if scalar else None
+    hit = _VM_CACHE.get(key) if key is not None else None
+    if hit is not None:
+        return hit
+    kappa = torch.as_tensor(kappa, dtype=dtype).expand(B)
+    if bool((kappa < 0).any()):
+        raise ValueError("von Mises kappa must be >= 0")
+    k = kappa.clamp_min(1e-8)[:, None]
+    tau = 1.0 + torch.sqrt(1.0 + 4.0 * k * k)
+    rho = (tau - torch.sqrt(2.0 * tau)) / (2.0 * k)
+    r = (1.0 + rho * rho) / (2.0 * rho)
+    out = (k, r, kappa < 1e-6)
+    if key is not None:
+        if len(_VM_CACHE) >= 256:
+            _VM_CACHE.clear()
+        _VM_CACHE[key] = out
+    return out
 
 
 VON_MISES_UNIFORMS = 36  # uniforms one von Mises draw takes (12 proposals x 3)
