@@ -26,6 +26,7 @@ Nest direction theta_O (allocentric, radians in (-pi, pi]):
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import NamedTuple
 
@@ -81,6 +82,14 @@ def plume_log_concentration(
 def probe_angles(n_probes: int, dtype: torch.dtype = torch.float64) -> torch.Tensor:
     """``(n_probes,)`` allocentric probe directions ``2 pi j / n_probes``."""
     return torch.arange(n_probes, dtype=dtype) * (2 * math.pi / n_probes)
+
+
+@functools.lru_cache(maxsize=16)
+def _probe_steps(n_probes: int, dtype: torch.dtype, distance_m: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """The probes' directions ``(n,)`` and offsets ``(n, 2)`` (constants, computed once; never
+    modified by their users)."""
+    angles = probe_angles(n_probes, dtype)
+    return angles, distance_m * torch.stack([torch.cos(angles), torch.sin(angles)], dim=-1)
 
 
 def _safe_atan2(y: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
@@ -234,8 +243,7 @@ class LateralHorn(nn.Module):
             return LHOutput(c_here, torch.zeros_like(c_here))
         if c.direction == "exact":
             return LHOutput(c_here, exact_direction(xy_m, self.nest_xy_m))
-        angles = probe_angles(c.n_probes, xy_m.dtype)
-        step = c.probe_distance_m * torch.stack([torch.cos(angles), torch.sin(angles)], dim=-1)  # (n, 2)
+        angles, step = _probe_steps(c.n_probes, xy_m.dtype, c.probe_distance_m)
         probes = xy_m[:, None, :] + step  # (B, n, 2)
         sigma_p = sigma[..., None] if isinstance(sigma, torch.Tensor) else sigma
         if c.direction == "sampling":

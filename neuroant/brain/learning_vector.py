@@ -133,7 +133,7 @@ def window_stats(window: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     m = window.mean(dim=-1)
     var = ((window - m[:, None]) ** 2).mean(dim=-1)
     pos = var > 0
-    s = torch.where(pos, torch.sqrt(torch.where(pos, var, torch.ones_like(var))), torch.zeros_like(var))
+    s = torch.where(pos, torch.sqrt(torch.where(pos, var, 1.0)), 0.0)
     return m, s
 
 
@@ -156,7 +156,7 @@ def offset_visual(
     pos = width > 0
     frac = torch.where(
         pos,
-        0.5 + (m - r_mbon) / torch.where(pos, width, torch.ones_like(width)),
+        0.5 + (m - r_mbon) / torch.where(pos, width, 1.0),
         0.5 + 0.5 * torch.sign(m - r_mbon),  # zero-width ramp: a step, 1/2 at m
     )
     return scale_v * _clamp01(frac, tau)
@@ -187,12 +187,12 @@ def cue_weights(
                 if w is not None:
                     rest = rest - w
             w_fb = _relu(rest, tau)
-            raw[i] = torch.where(homing, torch.ones_like(w_fb), w_fb) if homing_weight == "one" else w_fb
+            raw[i] = torch.where(homing, 1.0, w_fb) if homing_weight == "one" else w_fb
     w = torch.stack([torch.as_tensor(v, dtype=familiarity.dtype).expand(familiarity.shape[0]) for v in raw], dim=-1)
-    w = torch.where(cue_on, w, torch.zeros_like(w))
+    w = torch.where(cue_on, w, 0.0)
     total = w.sum(dim=-1, keepdim=True)
     pos = total > 0
-    w_norm = torch.where(pos, w / torch.where(pos, total, torch.ones_like(total)), torch.zeros_like(w))
+    w_norm = torch.where(pos, w / torch.where(pos, total, 1.0), 0.0)
     return w, w_norm
 
 
@@ -202,7 +202,7 @@ def combined_offset(
     """``L = A_c min(sum w' L_cue, cap)``, ``A_c = 0`` where ``off (B,)`` (the homing phase, or the
     offset switched off); ``offsets (B, C)`` the per-cue maps."""
     L = _min_cap((w_norm * offsets).sum(dim=-1), cap, tau)
-    return torch.where(off, torch.zeros_like(L), L)
+    return torch.where(off, 0.0, L)
 
 
 def visual_direction(
@@ -361,7 +361,7 @@ class LearningVector(nn.Module):
         shift = self.rotation_sign * L
         angles = x.direction_rad
         bump = None
-        w_dir = torch.where(x.direction_on, w, torch.zeros_like(w))  # a cue pointing nowhere adds no vector
+        w_dir = torch.where(x.direction_on, w, 0.0)  # a cue pointing nowhere adds no vector
         if self.ring is None:
             H = (w_dir[..., None] * _unit(angles)).sum(dim=-2)
             theta_h = torch.atan2(H[:, 1], H[:, 0])
