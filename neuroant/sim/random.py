@@ -87,6 +87,15 @@ def von_mises_from_uniform(u: torch.Tensor, kappa: float | torch.Tensor) -> torc
 _VM_CACHE: dict[tuple, tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = {}
 
 
+def _scalar_key(kappa) -> float | None:
+    """``kappa`` as a float when it is one value without gradient (a float, or a 0-d tensor), else None."""
+    if isinstance(kappa, (int, float)) and not isinstance(kappa, bool):
+        return float(kappa)
+    if isinstance(kappa, torch.Tensor) and kappa.dim() == 0 and not kappa.requires_grad:
+        return float(kappa)
+    return None
+
+
 def _von_mises_constants(kappa: float | torch.Tensor, B: int, dtype: torch.dtype):
     """``(k (B, 1), r (B, 1), kappa < 1e-6 (B,))`` of Best & Fisher's sampler; checks kappa >= 0.
 
@@ -94,10 +103,9 @@ def _von_mises_constants(kappa: float | torch.Tensor, B: int, dtype: torch.dtype
     gradient) they are computed once per (kappa, B, dtype) and reused (the same ops on the same
     values: the same bits).
     """
-    scalar = isinstance(kappa, float) or (
-        isinstance(kappa, torch.Tensor) and kappa.dim() == 0 and not kappa.requires_grad
-    )
-    key = (float(kappa), B, dtype) if scalar else None
+    key = _scalar_key(kappa)
+    if key is not None:
+        key = (key, B, dtype)
     hit = _VM_CACHE.get(key) if key is not None else None
     if hit is not None:
         return hit
@@ -144,6 +152,7 @@ class BlockDraws:
         self.keys, self.walk, self.streams, self.dtype = keys, int(walk), dict(streams), dtype
         self._k = _hash32(keys & _MASK32)
         self._blocks: dict[str, tuple[int, torch.Tensor]] = {}
+        self._derived: dict[tuple[str, str], tuple[tuple, torch.Tensor]] = {}
 
     def _steps(self, stream: Stream) -> int:
         return max(1, min(self.BLOCK, self.BLOCK_VALUES // max(1, self.keys.shape[0] * stream.n)))
@@ -160,22 +169,49 @@ class BlockDraws:
 
     def uniform(self, name: str, t: int) -> torch.Tensor:
         """``(B, n)`` uniforms of stream ``name`` at step ``t``."""
+        t0, block = self._block_at(name, t)
+        return block[t - t0]
+
+    def _block_at(self, name: str, t: int) -> tuple[int, torch.Tensor]:
+        """``(t0, (T, B, n) uniforms)`` of the block of stream ``name`` holding step ``t``."""
         t0 = t - t % self._steps(self.streams[name])
         cached = self._blocks.get(name)
         if cached is None or cached[0] != t0:
             cached = (t0, self._block(self.streams[name], t0))
             self._blocks[name] = cached
+        return cached
+
+    def _derived_at(self, kind: str, name: str, t: int, key, make) -> torch.Tensor:
+        """Row ``t`` of ``make(block)``, the block's draws transformed at once (then reused for its
+        steps while ``key`` stays the same). The transforms are elementwise per (step, agent),
+        so a step's values are those of transforming its ``(B, n)`` uniforms alone."""
+        t0, block = self._block_at(name, t)
+        cached = self._derived.get((kind, name))
+        if cached is None or cached[0] != (t0, key):
+            cached = ((t0, key), make(block))
+            self._derived[(kind, name)] = cached
         return cached[1][t - t0]
 
     def normal(self, name: str, t: int, n: int | None = None) -> torch.Tensor:
         """``(B, n)`` standard normals by Box-Muller (as :func:`normal`); ``n`` defaults to half the stream."""
-        u = self.uniform(name, t)
-        h = u.shape[1] // 2 if n is None else n
-        return torch.sqrt(-2.0 * torch.log(u[:, :h])) * torch.cos(2.0 * torch.pi * u[:, h : 2 * h])
+        h = self.streams[name].n // 2 if n is None else n
+
+        def box_muller(u: torch.Tensor) -> torch.Tensor:
+            return torch.sqrt(-2.0 * torch.log(u[..., :h])) * torch.cos(2.0 * torch.pi * u[..., h : 2 * h])
+
+        return self._derived_at("normal", name, t, h, box_muller)
 
     def von_mises(self, name: str, t: int, kappa: float | torch.Tensor) -> torch.Tensor:
         """``(B,)`` exact von Mises(0, kappa) draws (as :func:`von_mises`; the stream needs 36 uniforms)."""
-        return von_mises_from_uniform(self.uniform(name, t)[:, :VON_MISES_UNIFORMS], kappa)
+        key = _scalar_key(kappa)
+        if key is None:  # a per-agent or differentiable kappa: this step only
+            return von_mises_from_uniform(self.uniform(name, t)[:, :VON_MISES_UNIFORMS], kappa)
+
+        def draw(u: torch.Tensor) -> torch.Tensor:
+            T, B = u.shape[0], u.shape[1]
+            return von_mises_from_uniform(u[:, :, :VON_MISES_UNIFORMS].reshape(T * B, VON_MISES_UNIFORMS), kappa).view(T, B)
+
+        return self._derived_at("von_mises", name, t, key, draw)
 
 
 def derive_keys(keys: torch.Tensor, stage: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
