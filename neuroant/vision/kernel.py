@@ -33,7 +33,6 @@ builds, else torch after a RuntimeWarning naming the reason.
 
 from __future__ import annotations
 
-import contextlib
 import ctypes
 import functools
 import hashlib
@@ -175,12 +174,17 @@ def _warn_fallback(cc: str, where: str) -> None:
     )
 
 
-def usable_cores() -> int:
-    """CPUs this process may run on (its affinity mask, where the platform has one)."""
+@functools.lru_cache(maxsize=4)
+def _cores(pid: int) -> int:
     try:
         return max(1, len(os.sched_getaffinity(0)))
     except (AttributeError, OSError):
         return max(1, os.cpu_count() or 1)
+
+
+def usable_cores() -> int:
+    """CPUs this process may run on (its affinity mask where the platform has one; read once per process)."""
+    return _cores(os.getpid())
 
 
 def vision_threads() -> int:
@@ -217,6 +221,10 @@ def _shared_pool(n_workers: int) -> ThreadPoolExecutor:
 def _run_tasks(tasks: Iterator[Callable[[], None]], n_threads: int) -> None:
     """Run the tasks on ``n_threads`` threads: the caller and ``n_threads - 1`` pool workers, each
     taking the next task when done with one (a thread slowed by another process takes fewer)."""
+    if n_threads == 1:
+        for task in tasks:
+            task()
+        return
     lock, errors = threading.Lock(), []
 
     def runner() -> None:
@@ -230,7 +238,7 @@ def _run_tasks(tasks: Iterator[Callable[[], None]], n_threads: int) -> None:
             except BaseException as err:  # noqa: BLE001 -- re-raised by the caller
                 errors.append(err)
 
-    helpers = [_shared_pool(n_threads - 1).submit(runner) for _ in range(n_threads - 1)] if n_threads > 1 else []
+    helpers = [_shared_pool(n_threads - 1).submit(runner) for _ in range(n_threads - 1)]
     runner()
     for h in helpers:
         h.result()
@@ -253,34 +261,38 @@ def _scratch(n_views: int, n_rows: int, n_cols: int) -> tuple[torch.Tensor, torc
     return counts[:size].view(n_views, n_rows, n_cols), row_min[:n_views]
 
 
-_SERIAL_LOCK = threading.Lock()
-_SERIAL_DEPTH = 0
-_SERIAL_SAVED = 1
+class _TorchSerial:
+    """Torch at one intra-op thread while any vision call is in progress (see :func:`torch_serial`)."""
+
+    def __init__(self) -> None:
+        self.lock, self.depth, self.saved = threading.Lock(), 0, 1
+
+    def __enter__(self) -> None:
+        with self.lock:
+            if self.depth == 0:
+                self.saved = torch.get_num_threads()
+                if self.saved != 1:
+                    torch.set_num_threads(1)
+            self.depth += 1
+
+    def __exit__(self, *exc) -> None:
+        with self.lock:
+            self.depth -= 1
+            if self.depth == 0 and self.saved != 1:
+                torch.set_num_threads(self.saved)
 
 
-@contextlib.contextmanager
-def torch_serial() -> Iterator[None]:
-    """Torch at one intra-op thread for the duration (re-entrant, thread-safe; restored after).
+_SERIAL = _TorchSerial()
+
+
+def torch_serial() -> _TorchSerial:
+    """A context: torch at one intra-op thread for its duration (re-entrant, thread-safe; restored after).
 
     The vision layer owns its parallelism: its workers run the encoder's torch ops, which must
     not start torch's OpenMP team inside them. ``torch.set_num_threads`` is process-wide, so
     other threads' torch ops also run on one thread while a vision call is in progress.
     """
-    global _SERIAL_DEPTH, _SERIAL_SAVED
-    with _SERIAL_LOCK:
-        if _SERIAL_DEPTH == 0:
-            _SERIAL_SAVED = torch.get_num_threads()
-            if _SERIAL_SAVED != 1:
-                torch.set_num_threads(1)
-        _SERIAL_DEPTH += 1
-    try:
-        yield
-    finally:
-        with _SERIAL_LOCK:
-            _SERIAL_DEPTH -= 1
-            if _SERIAL_DEPTH == 0 and _SERIAL_SAVED != 1:
-                torch.set_num_threads(_SERIAL_SAVED)
-
+    return _SERIAL
 
 def _float32(value: float) -> float:
     return float(torch.tensor(value, dtype=torch.float32))
