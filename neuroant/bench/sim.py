@@ -1,8 +1,10 @@
 """Benchmark: learning walks (10 agents x 4 walks) and the full homing test (10 x 4 x 64).
 
-``python -m neuroant.bench sim [--world PATH] [--agents 10] [--repeats 3] [--threads 1]``
-prints wall time and views/s of each, the median over repeats. The reference code took 122 s
-for one agent's first walk, about 4 h for 10 agents x 4 walks.
+``python -m neuroant.bench sim [--world PATH] [--agents 10] [--repeats 3] [--threads 1] [--no-homing]``
+prints wall time and views/s of each, the median over repeats. In-process and warm: one short
+walk (one agent) first builds what is built once per process (the C kernel, the encoder's
+tables), so the figures measure the loop. The reference code took 122 s for one agent's first
+walk, about 4 h for 10 agents x 4 walks.
 """
 
 from __future__ import annotations
@@ -38,6 +40,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"world: {args.world or 'default procedural'} ({world.n_triangles} triangles); "
           f"{args.agents} agents; torch threads {args.threads}; walk eye grid {cfg.vision.grid_spacing_m} m, "
           f"homing eye grid {cfg.homing.grid_spacing_m} m")
+    warm = cfg.replace(walks={"n_walks": 1, "first_planned_steps": 20})
+    run_learning_walks(warm, WorldView(world, cfg.vision.eye_height_m, cfg.vision.grid_spacing_m), 1, seed=999)
     walk_t, walk_v, hom_t, hom_v = [], [], [], []
     for rep in range(args.repeats):
         eye = WorldView(world, cfg.vision.eye_height_m, cfg.vision.grid_spacing_m)
