@@ -61,7 +61,7 @@ def encode_coverage(cov: Coverage, spec: PanoramaSpec, n_max: int = 16) -> torch
     # _contract's four products and sums in one op each: p[:, i, j] = (S_cos, S_sin)[i] . (A_re, A_im)[j]
     # (the same products, each summed over the same contiguous rows: the same bits).
     b = s.shape[0]
-    p = (s[:, index, :].view(b, 2, 1, a.shape[1], s.shape[2]) * a).sum(4)  # (B, 2, 2, K)
+    p = (s.index_select(1, index).view(b, 2, 1, a.shape[1], s.shape[2]) * a).sum(4)  # (B, 2, 2, K)
     return torch.complex(const_re - (p[:, 0, 0] - p[:, 1, 1]), const_im - (p[:, 1, 0] + p[:, 0, 1]))
 
 
