@@ -193,9 +193,14 @@ class LateralHorn(nn.Module):
             return float(sigma_m)
         if not isinstance(sigma_m, torch.Tensor) or not sigma_m.is_floating_point():
             raise LateralHornInputError("sigma_m must be a float or a floating torch.Tensor")
-        if not bool((torch.isfinite(sigma_m) & (sigma_m > 0)).all()):
-            raise LateralHornInputError("sigma_m must be finite and > 0 everywhere")
         batch = xy_m.shape[:-1]
+        # A walk passes the same per-agent tensor every step: its values are checked once (again
+        # after an in-place change, which bumps its version).
+        checked = self.__dict__.get("_sigma_checked")
+        if checked is None or checked[0] is not sigma_m or checked[1] != sigma_m._version:
+            if not bool((torch.isfinite(sigma_m) & (sigma_m > 0)).all()):
+                raise LateralHornInputError("sigma_m must be finite and > 0 everywhere")
+            self.__dict__["_sigma_checked"] = (sigma_m, sigma_m._version)
         if sigma_m.dim() == 1 and len(batch) >= 1 and sigma_m.shape[0] == batch[0]:
             sigma_m = sigma_m.reshape(sigma_m.shape + (1,) * (len(batch) - 1))  # per agent
         if _broadcast_shape(tuple(sigma_m.shape), tuple(batch)) is None:
