@@ -62,9 +62,10 @@ _SOURCE = Path(__file__).with_name("_raster.c")
 _FLAGS = ("-O3", "-std=c99", "-fPIC", "-shared", "-ffp-contract=off", "-fno-math-errno", "-fno-trapping-math")
 # Pixels (views x columns x rows) of coverage counts per task at most: 8 MB of float32.
 _MAX_CHUNK_PIXELS = 1 << 21
-# Views per task at most: the scratch counts (~130 kB a view) stay in cache for the encoder,
-# while the encoder's per-call overhead (~20 small torch ops) is shared by enough views.
-_MAX_TASK_VIEWS = 16
+# Views per task at most (scratch counts ~130 kB a view): the encoder's per-call overhead (~10
+# small torch ops) is shared by enough views; 32 beat 16 and 64 at batch 64 and 512, 1 and 2
+# threads (quiet machine, World.mat).
+_MAX_TASK_VIEWS = 32
 _TASKS_PER_THREAD = 4
 THREADS_ENV = "NEUROANT_VISION_THREADS"
 # Encoded rows start at a multiple of this (see RasterKernel.coverage_chunks).
