@@ -116,7 +116,10 @@ class Eye:
 
     def amplitudes(self, xy: torch.Tensor) -> torch.Tensor:
         """Heading-free Zernike amplitudes ``|Z_nm|`` at xy ``(B, 2)`` m: (B, K) float32."""
-        return self.moments(xy).abs()
+        # abs too on one thread: at 512 views it is big enough for torch's team, whose threads
+        # then spin on after the call (measured: +4 ms of CPU stolen from the next call).
+        with self._serial():
+            return self.moments(xy).abs()
 
     def moments(self, xy: torch.Tensor, heading_rad: torch.Tensor | None = None) -> torch.Tensor:
         """Zernike moments ``(B, K)`` complex64 of the views at (xy, heading).
@@ -136,8 +139,12 @@ class Eye:
         self._each_coverage(xy, None, put)
         if heading_rad is None:
             return z
-        with torch_serial() if self._raster is not None else contextlib.nullcontext():
+        with self._serial():
             return self._turn(z, heading_rad)
+
+    def _serial(self):
+        """Torch at one thread with the C backend (the vision layer's threads), else unchanged."""
+        return torch_serial() if self._raster is not None else contextlib.nullcontext()
 
     def _turn(self, z: torch.Tensor, heading_rad: torch.Tensor) -> torch.Tensor:
         """Allocentric moments z turned to the headings: ``z exp(-i m heading)``."""
@@ -154,7 +161,7 @@ class Eye:
             for views, cov in coverage_chunks(self._verts, xy, heading_rad, self.spec, self._stages):
                 consume(views, cov)
             return
-        n_threads = vision_threads()  # read before torch_serial sets torch to one thread
+        n_threads = vision_threads()
         with torch_serial():
             self._raster.run(xy, heading_rad, consume, n_threads)
 

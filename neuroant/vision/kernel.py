@@ -190,7 +190,8 @@ def usable_cores() -> int:
 
 def vision_threads() -> int:
     """Threads the vision layer renders and encodes on: ``$NEUROANT_VISION_THREADS`` if set, else
-    ``torch.get_num_threads()`` (the caller's thread budget), at most the usable cores."""
+    ``torch.get_num_threads()`` (the caller's thread budget; inside a vision call, as it was
+    before the call), at most the usable cores."""
     raw = os.environ.get(THREADS_ENV, "").strip()
     if raw:
         try:
@@ -200,7 +201,8 @@ def vision_threads() -> int:
         if n < 1:
             raise VisionInputError(f"{THREADS_ENV} must be a positive integer, got {raw!r}")
         return n
-    return max(1, min(torch.get_num_threads(), usable_cores()))
+    budget = _SERIAL.saved if _SERIAL.depth > 0 else torch.get_num_threads()  # the setting outside vision calls
+    return max(1, min(budget, usable_cores()))
 
 
 _POOL_LOCK = threading.Lock()
@@ -226,9 +228,14 @@ def _run_tasks(tasks: Iterator[Callable[[], None]], n_threads: int) -> None:
         for task in tasks:
             task()
         return
-    lock, errors = threading.Lock(), []
+    lock, errors, caller = threading.Lock(), [], threading.current_thread()
 
     def runner() -> None:
+        # Torch is at one thread (torch_serial), but a pool thread's own OpenMP and MKL settings
+        # start at the default (all cores): without this its matmuls ran on a team of their own,
+        # whose threads spun after every call (measured: +40% CPU per view in later calls).
+        if threading.current_thread() is not caller:
+            torch.set_num_threads(1)
         while not errors:
             with lock:
                 task = next(tasks, None)
