@@ -17,13 +17,15 @@ persistent, process-wide pool, each taking the next task when done (a thread slo
 process takes fewer). Torch runs at one intra-op thread for the call (:func:`torch_serial`).
 
 Why: before, the kernel's Python threads rendered and the encoder's ~20 medium torch ops then
-ran on torch's OpenMP team. With a core busy with another process every one of those ops waited
-for a descheduled team thread, and 2 threads fell to 430 views/s against 3,600 at 1 thread
-(batch 512, World.mat; ``python -m neuroant.bench vision --threads 1,2 --busy``). Now the
-threads do not spin or wait on each other (a thread waits only for the next task), and the
-encoding runs in parallel too. Each view is rendered alone and each row bucket is encoded with
-the same op sequence whatever the batch or task, so results are bit for bit the same for every
-thread count and batch (tested).
+ran on torch's OpenMP team in the calling thread. On a shared machine every one of those ops
+waited at its barrier for a team thread the OS had descheduled: at 2 threads 280-400 views/s
+against 1,900-4,200 at 1 thread (World.mat, batch 64/512, load average 7-9;
+``python -m neuroant.bench vision --threads 1,2 --busy``). Now no thread waits on another within
+a task (a thread waits only for the next task, or the caller for the last one), pool threads set
+their own OpenMP/MKL to one thread (else their matmuls ran on a team of their own, left spinning
+after the call), and the encoding runs in parallel too. Each view is rendered alone and each row
+bucket is encoded with the same op sequence whatever the batch or task, so results are bit for
+bit the same for every thread count and batch (tested).
 
 Backends (``Eye(..., backend=)``): ``"c"`` needs the kernel (:class:`KernelUnavailableError`
 otherwise); ``"torch"`` is the pure-torch renderer; ``"auto"`` (default) takes
