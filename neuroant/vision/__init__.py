@@ -13,9 +13,11 @@
 - :class:`WorldView` -- what agents see: amplitudes at positions, rendered or from a grid, in a
   world optionally rotated about the nest (the object the simulation reads views from).
 
-Many medium-sized tensor ops: on a CPU shared with other busy processes, torch's multi-threaded
-ops stall badly (10x); ``torch.set_num_threads(1)`` is then the faster setting. The C kernel
-runs on ``torch.get_num_threads()`` threads of its own.
+Threads: with the C kernel the vision layer owns its parallelism: a call renders and encodes on
+``torch.get_num_threads()`` threads (or ``$NEUROANT_VISION_THREADS``) of its own, with torch at one
+intra-op thread inside, so no thread count stalls on a busy machine (see :mod:`neuroant.vision.kernel`).
+The torch backend's many medium-sized ops run on torch's threads: on a CPU shared with other busy
+processes those stall badly (10x), and ``torch.set_num_threads(1)`` is then the faster setting.
 """
 
 from neuroant.vision.eye import Eye, render_sky, zernike_amplitudes, zernike_moments
