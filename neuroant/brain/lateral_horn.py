@@ -26,6 +26,7 @@ Nest direction theta_O (allocentric, radians in (-pi, pi]):
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import NamedTuple
 
@@ -81,6 +82,14 @@ def plume_log_concentration(
 def probe_angles(n_probes: int, dtype: torch.dtype = torch.float64) -> torch.Tensor:
     """``(n_probes,)`` allocentric probe directions ``2 pi j / n_probes``."""
     return torch.arange(n_probes, dtype=dtype) * (2 * math.pi / n_probes)
+
+
+@functools.lru_cache(maxsize=16)
+def _probe_steps(n_probes: int, dtype: torch.dtype, distance_m: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """The probes' directions ``(n,)`` and offsets ``(n, 2)`` (constants, computed once; never
+    modified by their users)."""
+    angles = probe_angles(n_probes, dtype)
+    return angles, distance_m * torch.stack([torch.cos(angles), torch.sin(angles)], dim=-1)
 
 
 def _safe_atan2(y: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
@@ -184,9 +193,14 @@ class LateralHorn(nn.Module):
             return float(sigma_m)
         if not isinstance(sigma_m, torch.Tensor) or not sigma_m.is_floating_point():
             raise LateralHornInputError("sigma_m must be a float or a floating torch.Tensor")
-        if not bool((torch.isfinite(sigma_m) & (sigma_m > 0)).all()):
-            raise LateralHornInputError("sigma_m must be finite and > 0 everywhere")
         batch = xy_m.shape[:-1]
+        # A walk passes the same per-agent tensor every step: its values are checked once (again
+        # after an in-place change, which bumps its version).
+        checked = self.__dict__.get("_sigma_checked")
+        if checked is None or checked[0] is not sigma_m or checked[1] != sigma_m._version:
+            if not bool((torch.isfinite(sigma_m) & (sigma_m > 0)).all()):
+                raise LateralHornInputError("sigma_m must be finite and > 0 everywhere")
+            self.__dict__["_sigma_checked"] = (sigma_m, sigma_m._version)
         if sigma_m.dim() == 1 and len(batch) >= 1 and sigma_m.shape[0] == batch[0]:
             sigma_m = sigma_m.reshape(sigma_m.shape + (1,) * (len(batch) - 1))  # per agent
         if _broadcast_shape(tuple(sigma_m.shape), tuple(batch)) is None:
@@ -234,8 +248,7 @@ class LateralHorn(nn.Module):
             return LHOutput(c_here, torch.zeros_like(c_here))
         if c.direction == "exact":
             return LHOutput(c_here, exact_direction(xy_m, self.nest_xy_m))
-        angles = probe_angles(c.n_probes, xy_m.dtype)
-        step = c.probe_distance_m * torch.stack([torch.cos(angles), torch.sin(angles)], dim=-1)  # (n, 2)
+        angles, step = _probe_steps(c.n_probes, xy_m.dtype, c.probe_distance_m)
         probes = xy_m[:, None, :] + step  # (B, n, 2)
         sigma_p = sigma[..., None] if isinstance(sigma, torch.Tensor) else sigma
         if c.direction == "sampling":
