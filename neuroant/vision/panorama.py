@@ -77,6 +77,7 @@ class LowResPanorama:
         rx = resize(np.eye(W), width, W, interpolation).T  # (w, W)
         self.kernel = self._column_kernel(rx)
         self._turn_cache: dict = {}
+        self._ry64 = self.ry.double()
 
     def _column_kernel(self, rx: np.ndarray) -> torch.Tensor:
         """``(W,)`` the kernel ``k`` with ``Rx[c, j] = k[(j - c stride) mod W]``; checks the structure."""
@@ -145,6 +146,12 @@ class LowResPanorama:
             self._turn_cache[key] = (index.reshape(-1), weights)
         return self._turn_cache[key]
 
+    @staticmethod
+    def _resize_rows(ry: torch.Tensor, image: torch.Tensor) -> torch.Tensor:
+        """``ry @ image`` for 0/1 ``image (b, H', W)`` float64: each output sums a few float32
+        weights, exactly in float64, so a view's result does not depend on its batch; float32 out."""
+        return torch.matmul(ry, image).to(torch.float32)
+
     def _blocks(self, rows: torch.Tensor, g: int) -> torch.Tensor:
         return rows.view(rows.shape[0], self.height, -1, g).sum(-1)
 
@@ -161,10 +168,9 @@ class LowResPanorama:
             raise VisionInputError(f"sky must be a (B, {H}, {W}) bool tensor, got {tuple(sky.shape)} {sky.dtype}")
         g = self.block(shifts_px)
         out = torch.empty(sky.shape[0], shifts_px.shape[0], self.n_pixels, dtype=torch.float32)
-        row_sums = self.ry.sum(1, keepdim=True)  # rows of 1 - sky = row_sums - Ry @ sky
         for lo in range(0, sky.shape[0], _CHUNK):  # chunks stay in cache
-            sky_f = sky[lo : lo + _CHUNK].view(torch.uint8).to(torch.float32)  # the fastest bool -> float here
-            out[lo : lo + _CHUNK] = self.turn(self._blocks(row_sums - torch.matmul(self.ry, sky_f), g), shifts_px)
+            ground = (~sky[lo : lo + _CHUNK]).view(torch.uint8).to(torch.float64)
+            out[lo : lo + _CHUNK] = self.turn(self._blocks(self._resize_rows(self._ry64, ground), g), shifts_px)
         return out
 
     def block_rows(self, eye, xy_m: torch.Tensor, heading_rad: torch.Tensor, g: int) -> torch.Tensor:
@@ -180,14 +186,17 @@ class LowResPanorama:
         if eye.spec != self.spec:
             raise VisionInputError(f"the eye's panorama {eye.spec} is not this one's {self.spec}")
         n_sky = self.spec.n_sky_rows
-        ground = self.ry[:, n_sky:].sum(1, keepdim=True)  # below the horizon: ground in every view
+        ground = self._ry64[:, n_sky:].sum(1, keepdim=True).float()  # below the horizon: ground in every view
         out = torch.empty(xy_m.shape[0], self.height, self.spec.n_cols // g, dtype=torch.float32)
-        for views, cov in eye._coverage_chunks(xy_m, heading_rad):
-            covered = (cov.counts.transpose(1, 2) > 0).view(torch.uint8).to(torch.float32)  # (b, rows, W)
-            ry = self.ry[:, cov.row0 : n_sky]
-            idx = torch.arange(xy_m.shape[0])[views]
+        every = torch.arange(xy_m.shape[0])
+
+        def put(views, cov) -> None:  # may run on the renderer's threads: disjoint rows of out
+            covered = (cov.counts.transpose(1, 2) > 0).view(torch.uint8).to(torch.float64)  # (b, rows, W)
+            ry, idx = self._ry64[:, cov.row0 : n_sky], every[views]
             for lo in range(0, idx.shape[0], _CHUNK):
-                out[idx[lo : lo + _CHUNK]] = self._blocks(ground + torch.matmul(ry, covered[lo : lo + _CHUNK]), g)
+                out[idx[lo : lo + _CHUNK]] = self._blocks(ground + self._resize_rows(ry, covered[lo : lo + _CHUNK]), g)
+
+        eye._each_coverage(xy_m, heading_rad, put)
         return out
 
     def views(self, sky: torch.Tensor) -> torch.Tensor:
