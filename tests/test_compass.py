@@ -200,3 +200,15 @@ def test_memories_learn_each_pirouette_facing_the_nest(eye):
     xy = walk.xy_m[0, 0][None]
     facing = pan.views(eye.sky(xy, torch.atan2(-xy[:, 1], -xy[:, 0])))
     torch.testing.assert_close(mems[0].views[0, 0], facing[0])
+
+
+def test_a_rotated_world_shows_the_turned_view(eye):
+    """The world rotated about the nest by 90 deg, seen from the rotated pose, is the original view."""
+    rot = eye.rotated(math.pi / 2)
+    xy = torch.tensor([[1.5, -0.5], [0.2, 2.0]], dtype=torch.float64)
+    turned = torch.stack([-xy[:, 1], xy[:, 0]], dim=1)
+    h = torch.tensor([0.4, -1.0], dtype=torch.float64)
+    assert torch.equal(rot.sky(turned, h + math.pi / 2), eye.sky(xy, h))
+    pan = LowResPanorama(eye.panorama_spec)
+    exact = rot.rotated(0.0)
+    torch.testing.assert_close(exact.scan(pan, turned, torch.tensor([90])), eye.scan(pan, xy, torch.tensor([0])))

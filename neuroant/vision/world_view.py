@@ -56,6 +56,13 @@ class WorldView:
         return WorldView(self.world, self.eye_height_m, self.grid_spacing_m, self.rotation_rad + rotation_rad,
                    max_tiles=self._grid.max_tiles if self._grid is not None else 16384, _shared=(self._vision, self._grid))
 
+    def _unrotate(self, xy: torch.Tensor) -> torch.Tensor:
+        """``(N, 2)`` float64 positions in the original world of points ``xy`` of the rotated one."""
+        if self.rotation_rad == 0.0:
+            return xy
+        c, s = math.cos(-self.rotation_rad), math.sin(-self.rotation_rad)
+        return torch.stack([c * xy[:, 0] - s * xy[:, 1], s * xy[:, 0] + c * xy[:, 1]], dim=1)
+
     @property
     def panorama_spec(self):
         """The full panorama's pixel grid (:class:`~neuroant.vision.PanoramaSpec`) of :meth:`sky`."""
@@ -66,11 +73,7 @@ class WorldView:
         (always rendered, never from the grid); in a rotated world, the original world seen
         from the inversely rotated pose."""
         xy = xy_m.reshape(-1, 2).to(torch.float64)
-        heading = heading_rad.reshape(-1).to(torch.float64)
-        if self.rotation_rad != 0.0:
-            c, s = math.cos(-self.rotation_rad), math.sin(-self.rotation_rad)
-            xy = torch.stack([c * xy[:, 0] - s * xy[:, 1], s * xy[:, 0] + c * xy[:, 1]], dim=1)
-            heading = heading - self.rotation_rad
+        xy, heading = self._unrotate(xy), heading_rad.reshape(-1).to(torch.float64) - self.rotation_rad
         self.n_views += xy.shape[0]
         return self._vision.sky(xy, heading)
 
@@ -80,11 +83,7 @@ class WorldView:
         rendered, or with a grid spacing interpolated on a grid of their block rows (cached per
         panorama and block width)."""
         xy = xy_m.reshape(-1, 2).to(torch.float64)
-        heading = torch.zeros(xy.shape[0], dtype=torch.float64)
-        if self.rotation_rad != 0.0:
-            c, s = math.cos(-self.rotation_rad), math.sin(-self.rotation_rad)
-            xy = torch.stack([c * xy[:, 0] - s * xy[:, 1], s * xy[:, 0] + c * xy[:, 1]], dim=1)
-            heading = heading - self.rotation_rad
+        xy, heading = self._unrotate(xy), torch.full((xy.shape[0],), -self.rotation_rad, dtype=torch.float64)
         g = panorama.block(shifts_px)
         self.n_views += xy.shape[0]
         if self.grid_spacing_m <= 0:
@@ -107,9 +106,7 @@ class WorldView:
         flat = xy_m.reshape(-1, 2).to(torch.float64)
         if flat.shape[0] == 0:
             return torch.zeros(*shape, 81, dtype=torch.float32)
-        if self.rotation_rad != 0.0:
-            c, s = math.cos(-self.rotation_rad), math.sin(-self.rotation_rad)
-            flat = torch.stack([c * flat[:, 0] - s * flat[:, 1], s * flat[:, 0] + c * flat[:, 1]], dim=1)
+        flat = self._unrotate(flat)
         self.n_views += flat.shape[0]
         if self._grid is not None:
             amp = self._grid(flat)
