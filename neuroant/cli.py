@@ -128,6 +128,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         config_path=args.config,
         progress=not args.no_progress,
         overwrite=args.overwrite,
+        workers=args.workers,
     )
     print(f"wrote {Path(args.out) / 'report.md'}")  # the one line a script needs, bars or not
     return 0
@@ -148,6 +149,16 @@ def _common_options(sub: bool) -> argparse.ArgumentParser:
     g.add_argument("-v", "--verbose", action="count", default=argparse.SUPPRESS if sub else 0,
                    help="log more: debug messages (default: info messages)")
     return p
+
+
+def add_workers_option(parser: argparse.ArgumentParser, what: str) -> None:
+    """``--workers N``: worker processes (one torch thread each) for ``what``; unset: the usable cores."""
+    from neuroant.experiments.executor import usable_cores
+
+    parser.add_argument("--workers", type=int, default=None, metavar="N",
+                        help=f"worker processes for {what}, one torch thread each; 1 runs everything in this "
+                             f"process; the results are the same for any N (default: the usable cores, "
+                             f"{usable_cores()} here)")
 
 
 def _add_builtin_commands(sub, common) -> None:
@@ -186,6 +197,7 @@ def _add_builtin_commands(sub, common) -> None:
     r.add_argument("--resume", action="store_true", help="continue an interrupted run from its last finished stage")
     r.add_argument("--overwrite", action="store_true", help="delete the outputs of a previous run in --out and start afresh")
     r.add_argument("--no-progress", action="store_true", help="no progress bars (the final line still says where the report is)")
+    add_workers_option(r, "independent stages")
     r.set_defaults(func=_cmd_reproduce)
 
 

@@ -167,3 +167,44 @@ def load_overlay(name: str = "quick") -> Overlay:
     except ConfigError as e:
         raise ConfigError(f"{name}.toml: {e}") from e
     return overlay
+
+
+# --------------------------------------------------------------------------------------------
+# Overrides (a sweep's fields): dotted names, applied after the preset
+# --------------------------------------------------------------------------------------------
+
+
+def override_sections(overrides: dict[str, Any], where: str) -> tuple[dict[str, dict[str, Any]], dict[str, Any]]:
+    """``{"mushroom_body.eta": 0.005, "experiment.world_seed": 1}`` as model sections and experiment fields.
+
+    A name must be ``section.field`` (a :class:`~neuroant.config.ModelConfig` section or
+    ``experiment``); :class:`ConfigError` names ``where`` and the bad name.
+    """
+    model: dict[str, dict[str, Any]] = {}
+    exp: dict[str, Any] = {}
+    sections = {f.name for f in dataclasses.fields(ModelConfig)}
+    for key, value in overrides.items():
+        parts = key.split(".") if isinstance(key, str) else []
+        if len(parts) != 2 or not all(parts):
+            raise ConfigError(f"{where}: {key!r} must be a dotted config field, section.field (e.g. mushroom_body.eta)")
+        section, name = parts
+        if section == "experiment":
+            exp[name] = value
+        elif section in sections:
+            model.setdefault(section, {})[name] = value
+        else:
+            raise ConfigError(f"{where}: {key!r}: unknown config section {section!r} "
+                              f"(known: {', '.join(sorted(sections))}, experiment)")
+    return model, exp
+
+
+def apply_overrides(model: ModelConfig, experiment: ExperimentConfig, overrides: dict[str, Any] | None,
+                    where: str = "overrides") -> tuple[ModelConfig, ExperimentConfig]:
+    """``model`` and ``experiment`` with the dotted ``overrides`` set (checked: errors name the field)."""
+    if not overrides:
+        return model, experiment
+    m, e = override_sections(overrides, where)
+    try:
+        return model.replace(**m), experiment.replace(**e)
+    except ConfigError as err:
+        raise ConfigError(f"{where}: {err}") from err

@@ -15,6 +15,7 @@ analysis is in :mod:`.reproduce_analysis`, figures and the report in :mod:`.repr
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from collections.abc import Callable
@@ -33,12 +34,15 @@ from neuroant.errors import NeuroantError
 from neuroant.experiments.config import (
     PRESETS,
     ExperimentConfig,
+    apply_overrides,
     load_config_file,
     load_experiment,
     load_overlay,
 )
+from neuroant.experiments.executor import check_workers
 from neuroant.experiments.outputs import check_out_dir
-from neuroant.experiments.runner import Runner, world_identity
+from neuroant.experiments.parallel import Stage
+from neuroant.experiments.runner import Runner, WorldsAndEyes, world_identity
 from neuroant.sim.homing import homing_test
 from neuroant.sim.records import WalkRecord
 from neuroant.sim.walks import run_learning_walks
@@ -89,8 +93,10 @@ class Setup:
 # --------------------------------------------------------------------------------------------
 
 
-def build_presets(names: list[str] | None, quick: bool, config_path: str | Path | None) -> dict[str, Preset]:
-    """Each preset on top of ``config_path`` (or the defaults), with the quick overlay if ``quick``."""
+def build_presets(names: list[str] | None, quick: bool, config_path: str | Path | None,
+                  overrides: dict[str, Any] | None = None) -> dict[str, Preset]:
+    """Each preset on top of ``config_path`` (or the defaults), with the quick overlay if ``quick``;
+    ``overrides`` (dotted fields, a sweep's) are set last, on every preset."""
     model, experiment = load_config_file(config_path)
     if quick:
         model, experiment = load_overlay("quick").apply(model, experiment)
@@ -98,7 +104,8 @@ def build_presets(names: list[str] | None, quick: bool, config_path: str | Path 
     for n in names:
         if n not in PRESETS:
             raise ReproduceError(f"unknown preset {n!r}; choose from {', '.join(PRESETS)}")
-    presets = {n: Preset(n, *load_experiment(n, model, experiment)) for n in dict.fromkeys(names)}
+    presets = {n: Preset(n, *apply_overrides(*load_experiment(n, model, experiment), overrides))
+               for n in dict.fromkeys(names)}
     _check_stages(presets)
     return presets
 
@@ -144,15 +151,20 @@ def _stage_walks(setup: Setup, p: Preset) -> dict:
     return result.to_payload()
 
 
-def _control_walks(setup: Setup, p: Preset) -> str | None:
-    """A finished walks stage of the same model in the same world: the rotation's control, reused."""
+def _control_preset(setup: Setup, p: Preset) -> str | None:
+    """The first other preset whose walks are the same model in the same world: the rotation's control."""
     for q in setup.presets.values():
-        if (q.name != p.name and "walks" in q.experiment.stages and setup.runner.has(f"walks-{q.name}")
-                and q.model.to_dict() == p.model.to_dict()
+        if (q.name != p.name and "walks" in q.experiment.stages and q.model.to_dict() == p.model.to_dict()
                 and setup.runner.world_name(q.experiment.world) == setup.runner.world_name(p.experiment.world)
                 and q.experiment.world_seed == p.experiment.world_seed):
-            return f"walks-{q.name}"
+            return q.name
     return None
+
+
+def _control_walks(setup: Setup, p: Preset) -> str | None:
+    """The finished walks stage of :func:`_control_preset` (a stage the rotation needs), reused."""
+    q = _control_preset(setup, p)
+    return f"walks-{q}" if q is not None and setup.runner.has(f"walks-{q}") else None
 
 
 def _stage_rotation(setup: Setup, p: Preset) -> dict:
@@ -225,13 +237,96 @@ STAGE_FUNCS: dict[str, Callable[[Setup, Preset], dict]] = {
 _STAGE_FILE = {"walks": "walks", "rotation": "walks", "homing": "homing", "heatmaps": "heatmaps"}
 
 
-def stage_list(setup: Setup) -> list[tuple[str, Callable[[], Any]]]:
-    """``(stage name, fn)`` of every preset, in preset order and each preset's stages in kind order."""
+#: Relative durations of the stage kinds (the order of submission to workers: longest chain first).
+_COST = {"walks": 1.0, "rotation": 1.0, "homing": 8.0, "heatmaps": 0.2}
+
+
+def _needs(setup: Setup, kind: str, p: Preset) -> tuple[str, ...]:
+    if kind in ("homing", "heatmaps"):
+        return (f"walks-{p.name}",)
+    if kind == "rotation":
+        q = _control_preset(setup, p)
+        return (f"walks-{q}",) if q is not None else ()
+    return ()
+
+
+def _cost(kind: str, p: Preset, needs: tuple[str, ...]) -> float:
+    if kind != "rotation":
+        return _COST[kind]
+    conditions = sum(int(a) < p.model.walks.n_walks for a in p.experiment.rotate_after_walks)
+    return _COST["walks"] * (conditions + (0 if needs else 1))
+
+
+def stage_list(setup: Setup) -> list[Stage]:
+    """Every preset's stages, in preset order and each preset's in kind order, with what each needs
+    and its worker task (:class:`StageTask`)."""
     stages = []
+    inputs = worker_inputs(setup)
     for p in setup.presets.values():
         for kind in sorted(p.experiment.stages, key=("walks", "rotation", "homing", "heatmaps").index):
-            stages.append((f"{_STAGE_FILE[kind]}-{p.name}", lambda kind=kind, p=p: STAGE_FUNCS[kind](setup, p)))
+            needs = _needs(setup, kind, p)
+            stages.append(Stage(f"{_STAGE_FILE[kind]}-{p.name}", lambda kind=kind, p=p: STAGE_FUNCS[kind](setup, p),
+                                needs=needs, task=StageTask(inputs, kind, p.name), cost=_cost(kind, p, needs)))
     return stages
+
+
+# --------------------------------------------------------------------------------------------
+# Stages in worker processes
+# --------------------------------------------------------------------------------------------
+
+
+def worker_inputs(setup: Setup) -> str:
+    """The run's validated inputs as JSON, what a worker rebuilds the setup from: the presets'
+    resolved configs (no config file is read again), agents, seed, world option, run folder."""
+    return json.dumps({"out_dir": str(setup.out_dir), "n_agents": setup.n_agents, "seed": setup.seed,
+                       "quick": setup.quick, "world_spec": setup.world_spec,
+                       "presets": [[n, p.model.to_dict(), p.experiment.to_dict()] for n, p in setup.presets.items()]})
+
+
+class _WorkerRunner:
+    """What a stage function uses of the runner, in a worker: the process's worlds and eyes, and
+    the stages the task needs (read-only); no progress bars (the parent counts stages)."""
+
+    progress = False
+
+    def __init__(self, resources: WorldsAndEyes, reader):
+        self.resources, self.reader = resources, reader
+
+    def has(self, name: str) -> bool:
+        return self.reader.has(name)
+
+    def load(self, name: str) -> Any:
+        return self.reader.load(name)
+
+    def __getattr__(self, name: str) -> Any:  # world_name, world, world_for, eye
+        return getattr(self.resources, name)
+
+
+#: Per worker process: the presets and the world/eye cache of each run it has served (an eye's
+#: amplitude grid is then built once per process, as in a serial run).
+_WORKER_CACHE: dict[str, tuple[dict[str, Preset], WorldsAndEyes]] = {}
+
+
+@dataclass(frozen=True)
+class StageTask:
+    """One stage of a run for a worker (picklable): the run's inputs (:func:`worker_inputs`), the
+    stage kind and the preset. Called with the reader of the stages it needs; returns the payload."""
+
+    inputs: str
+    kind: str
+    preset: str
+
+    def __call__(self, reader) -> dict:
+        if self.inputs not in _WORKER_CACHE:
+            d = json.loads(self.inputs)
+            presets = {n: Preset(n, ModelConfig.from_dict(m), ExperimentConfig.from_dict(e)) for n, m, e in d["presets"]}
+            _WORKER_CACHE.clear()  # one run at a time: drop an earlier run's worlds and eyes
+            _WORKER_CACHE[self.inputs] = presets, WorldsAndEyes(d["world_spec"])
+        presets, resources = _WORKER_CACHE[self.inputs]
+        d = json.loads(self.inputs)
+        setup = Setup(Path(d["out_dir"]), d["n_agents"], d["seed"], d["quick"], d["world_spec"], presets,
+                      _WorkerRunner(resources, reader))
+        return STAGE_FUNCS[self.kind](setup, presets[self.preset])
 
 
 # --------------------------------------------------------------------------------------------
@@ -242,6 +337,7 @@ def stage_list(setup: Setup) -> list[tuple[str, Callable[[], Any]]]:
 def prepare(
     out_dir: str | Path, world: str | None, n_agents: int | None, presets: list[str] | None, seed: int,
     quick: bool, resume: bool, config_path: str | Path | None, progress: bool, overwrite: bool = False,
+    overrides: dict[str, Any] | None = None,
 ) -> Setup:
     """Check the inputs (the one place), build the configs and the runner (refusing a mismatched resume).
 
@@ -257,7 +353,7 @@ def prepare(
         raise ReproduceError(f"--seed must be an integer >= 0, got {seed!r}")
     if world not in (None, "default", "empty") and not Path(world).is_file():
         raise ReproduceError(f"--world {world}: no such file")
-    built = build_presets(presets, quick, config_path)
+    built = build_presets(presets, quick, config_path, overrides)
     from neuroant.world import resolve_world_name
 
     for p in built.values():
@@ -284,6 +380,8 @@ def reproduce(
     config_path: str | Path | None = None,
     progress: bool = True,
     overwrite: bool = False,
+    workers: int = 1,
+    overrides: dict[str, Any] | None = None,
 ) -> dict:
     """Run the experiments and write ``figures/``, ``metrics.json``, ``walks.csv``, ``homing.csv``, ``report.md``,
     ``trajectories.csv.gz`` (``.parquet`` with pyarrow) and ``agents/<preset>.safetensors`` (+ ``.json``).
@@ -297,6 +395,11 @@ def reproduce(
         overwrite: delete a previous run's outputs in ``out_dir`` first (without it and without
             ``resume`` a non-empty ``out_dir`` is refused).
         config_path: a TOML/YAML config to start from (model sections, optional ``[experiment]``).
+        workers: worker processes for independent stages (``--workers``); 1: every stage in this
+            process, as before. The outputs are the same for any number (stages are keyed by the
+            seed and read only the stages they need), apart from the timing fields.
+        overrides: dotted config fields (``{"mushroom_body.eta": 0.005}``) set on every preset after
+            its TOML (what a sweep varies); part of the fingerprint.
 
     Returns the metrics dict (also in ``metrics.json``).
     """
@@ -307,13 +410,15 @@ def reproduce(
     from neuroant.experiments.reproduce_analysis import HOMING_COLUMNS, analyse
     from neuroant.experiments.reproduce_report import figures, report
 
-    setup = prepare(out_dir, world, n_agents, presets, seed, quick, resume, config_path, progress, overwrite)
+    workers = check_workers(workers)
+    setup = prepare(out_dir, world, n_agents, presets, seed, quick, resume, config_path, progress, overwrite,
+                    overrides)
     runner = setup.runner
     stages = stage_list(setup)
     t0 = time.perf_counter()
     bar = runner.bar(len(stages) + 3, "reproduce")
     with runner, bar:  # Ctrl-C: RunInterrupted (what finished); a failed start: no folder left
-        runner.run_stages(stages, bar)
+        runner.run_stages(stages, bar, workers=workers)
         analysis = analyse(setup)
         runner.write_csv("walks.csv", analysis["walk_rows"])
         runner.write_csv("homing.csv", analysis["homing_rows"], columns=HOMING_COLUMNS)

@@ -13,6 +13,10 @@
   ``--overwrite``), and as a context manager turns a Ctrl-C into :class:`RunInterrupted` saying
   what finished, and removes the folder a failed start created.
 
+- :meth:`Runner.run_stages`: stages declare the stages they need (a small DAG,
+  :class:`~neuroant.experiments.parallel.Stage`); with ``workers > 1`` independent stages run in
+  worker processes (:mod:`.executor`, :mod:`.parallel`) and this process alone writes the store.
+
 An interrupted run resumed gives the same result as an uninterrupted one because every stage is
 a pure function of the fingerprinted inputs and of earlier stages, which are reloaded from disk.
 """
@@ -25,7 +29,7 @@ import json
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import torch
 
@@ -44,6 +48,9 @@ from neuroant.experiments.outputs import (
     remove_if_empty,
 )
 from neuroant.integrity import read_verified, sha256_file
+
+if TYPE_CHECKING:
+    from neuroant.experiments.parallel import Stage
 
 __all__ = [
     "ResumeError",
@@ -129,6 +136,30 @@ def _differences(old: Mapping, new: Mapping, most: int = 3) -> str:
     return "; ".join(parts) + more
 
 
+def stage_bytes(name: str, payload: Any) -> bytes:
+    """The bytes of stage ``name``'s file: ``payload`` checked as plain data, then ``torch.save``."""
+    check_plain(payload, f"stage {name!r}")
+    buf = io.BytesIO()
+    torch.save(payload, buf)
+    return buf.getvalue()
+
+
+def load_stage(stage_dir: Path, done: Mapping[str, Mapping[str, Any]], name: str, recorded_in: str) -> Any:
+    """Stage ``name``'s payload from ``stage_dir``, checked against its record in ``done``
+    (``file``, ``sha256``); :class:`StageError` naming the file if it is not the one recorded."""
+    if name not in done:
+        raise StageError(f"stage {name!r} has not finished (finished: {', '.join(done) or 'none'})")
+    entry = done[name]
+    path = Path(stage_dir) / entry["file"]
+    data = read_verified(path, entry["sha256"], StageError, f"stage {name!r}", recorded_in)
+    try:  # weights_only: the unpickler builds only tensors and plain containers, never calls code
+        payload = torch.load(io.BytesIO(data), weights_only=True)
+    except Exception as e:  # whatever a foreign file makes the unpickler raise, the answer is the same
+        raise StageError(f"{path}: not a plain-data stage file (corrupt, truncated or foreign): {e}") from e
+    check_plain(payload, str(path))
+    return payload
+
+
 # --------------------------------------------------------------------------------------------
 # The stage store
 # --------------------------------------------------------------------------------------------
@@ -198,17 +229,7 @@ class StageStore:
 
     def load(self, name: str) -> Any:
         """Stage ``name``'s payload; :class:`StageError` naming the file if it is not the one recorded."""
-        if name not in self.done:
-            raise StageError(f"stage {name!r} has not finished (finished: {', '.join(self.done) or 'none'})")
-        entry = self.done[name]
-        path = self.dir / entry["file"]
-        data = read_verified(path, entry["sha256"], StageError, f"stage {name!r}", str(self.state_path))
-        try:  # weights_only: the unpickler builds only tensors and plain containers, never calls code
-            payload = torch.load(io.BytesIO(data), weights_only=True)
-        except Exception as e:  # whatever a foreign file makes the unpickler raise, the answer is the same
-            raise StageError(f"{path}: not a plain-data stage file (corrupt, truncated or foreign): {e}") from e
-        check_plain(payload, str(path))
-        return payload
+        return load_stage(self.dir, self.done, name, str(self.state_path))
 
     def wall_s(self) -> dict[str, float]:
         """Compute time of each finished stage, whichever run computed it."""
@@ -224,10 +245,11 @@ class StageStore:
     def save(self, name: str, payload: Any, wall_s: float | None = None) -> None:
         """Save ``payload`` (plain data, checked) as stage ``name`` atomically, then record it
         (with ``wall_s``, its compute time, if given)."""
-        check_plain(payload, f"stage {name!r}")
-        buf = io.BytesIO()
-        torch.save(payload, buf)
-        data = buf.getvalue()
+        self.save_bytes(name, stage_bytes(name, payload), wall_s)
+
+    def save_bytes(self, name: str, data: bytes, wall_s: float | None = None) -> None:
+        """Save stage ``name`` from its file's bytes (:func:`stage_bytes`, e.g. made by a worker
+        process) atomically, then record it with its SHA-256 (and ``wall_s``)."""
         fname = f"{name}.pt"
         atomic_write_bytes(self.dir / fname, data)
         self.done[name] = {"file": fname, "sha256": hashlib.sha256(data).hexdigest()}
@@ -270,85 +292,26 @@ def progress_bar(enabled: bool, total: int | None, desc: str, unit: str = "stage
 
 
 # --------------------------------------------------------------------------------------------
-# The runner
+# Worlds and eyes
 # --------------------------------------------------------------------------------------------
 
 
-class Runner:
-    """One experiment run in ``out_dir``: its stage store, worlds and eyes, progress and outputs.
+class WorldsAndEyes:
+    """A cache of worlds and eyes (each built once): the runner's, and a worker process's own.
 
     Args:
-        out_dir: output directory (created; checked first by :func:`.outputs.check_out_dir`).
-        settings: every input of the run (see :func:`fingerprint`), a JSON-able mapping: a refused
-            resume names the settings that differ.
-        resume: continue the finished stages of a run with the same settings.
-        overwrite: delete what a previous run in ``out_dir`` wrote (its layout only) and start afresh.
-        progress: show progress bars.
         world_spec: the command line's ``--world`` (None: each experiment's own ``world``).
-        eye_factory: ``(world, grid_spacing_m, config) -> eye`` (``amplitudes(xy)``, ``rotated(rad)``);
-            default :class:`~neuroant.vision.WorldView`. Tests pass a synthetic eye; its name is
-            part of the fingerprint.
-        layout: the experiment's output files (glob patterns relative to ``out_dir``).
-
-    Use it as a context manager around the run: a Ctrl-C becomes :class:`RunInterrupted` (what
-    finished), and a run that fails before any stage finished removes the folder it created.
+        eye_factory: ``(world, grid_spacing_m, config) -> eye``; default :class:`~neuroant.vision.WorldView`.
     """
 
-    def __init__(self, out_dir: str | Path, settings: Mapping, resume: bool = False, progress: bool = True,
-                 world_spec: str | None = None, overwrite: bool = False,
-                 eye_factory: Callable[[Any, float, Any], Any] | None = None, layout: Sequence[str] = ()):
-        self.out_dir = Path(out_dir)
-        self.layout = tuple(layout)
-        existed = check_out_dir(self.out_dir, resume, overwrite, self.layout)
-        if overwrite and existed:
-            clear_outputs(self.out_dir, self.layout)
-        self._created = not existed
-        self.out_dir.mkdir(parents=True, exist_ok=True)
-        if eye_factory is not None:
-            settings = {**settings, "eye_factory": getattr(eye_factory, "__qualname__", type(eye_factory).__name__)}
-        self.store = StageStore(self.out_dir, settings, resume)
-        self.progress = progress
+    def __init__(self, world_spec: str | None = None, eye_factory: Callable[[Any, float, Any], Any] | None = None):
         self.world_spec = world_spec
         self.eye_factory = eye_factory
-        self.stage_wall_s: dict[str, float] = {}  # compute time of the stages run (not loaded) now
-        self.planned: list[str] = []  # the stages of the run, once run_stages is called
         self._worlds: dict[tuple[str, int], Any] = {}
         self._eyes: dict[tuple[int, float, float], Any] = {}
         self.n_worlds_loaded = 0
         self.n_eyes_built = 0
 
-    # ---- the run as a context: interrupts and failed starts -----------------------------------
-    def __enter__(self):
-        return self
-
-    def __exit__(self, exc_type, exc, tb) -> bool:
-        if exc_type is None:
-            return False
-        if self._created and not self.store.done:  # nothing to resume: leave no folder behind
-            clear_outputs(self.out_dir, self.layout)
-            for d in (self.store.dir, self.out_dir):
-                remove_if_empty(d)
-        if issubclass(exc_type, KeyboardInterrupt) and not isinstance(exc, RunInterrupted):
-            raise RunInterrupted(self.finished(), self.out_dir) from None
-        return False
-
-    def finished(self) -> str:
-        """What this run folder holds so far, in words (the Ctrl-C message)."""
-        done = [n for n in self.planned if self.store.has(n)] if self.planned else self.store.names()
-        total = len(self.planned) or len(done)
-        if not done:
-            return "no stage finished"
-        if self.planned and len(done) == total:
-            return f"all {total} stages finished, the outputs were not all written"
-        shown = ", ".join(done[-3:])
-        return f"{len(done)} of {total} stages finished ({'..., ' if len(done) > 3 else ''}{shown})"
-
-    @property
-    def stage_wall_all_runs_s(self) -> dict[str, float]:
-        """Compute time of every finished stage, including those an earlier (interrupted) run computed."""
-        return self.store.wall_s()
-
-    # ---- worlds and eyes ---------------------------------------------------------------------
     def world_name(self, config_world: str = "default") -> str:
         """The world a config's ``experiment.world`` means in this run (``resolve_world_name``)."""
         from neuroant.world import resolve_world_name
@@ -389,22 +352,112 @@ class Runner:
             self.n_eyes_built += 1
         return self._eyes[key][1]
 
+
+# --------------------------------------------------------------------------------------------
+# The runner
+# --------------------------------------------------------------------------------------------
+
+
+class Runner(WorldsAndEyes):
+    """One experiment run in ``out_dir``: its stage store, worlds and eyes, progress and outputs.
+
+    Args:
+        out_dir: output directory (created; checked first by :func:`.outputs.check_out_dir`).
+        settings: every input of the run (see :func:`fingerprint`), a JSON-able mapping: a refused
+            resume names the settings that differ.
+        resume: continue the finished stages of a run with the same settings.
+        overwrite: delete what a previous run in ``out_dir`` wrote (its layout only) and start afresh.
+        progress: show progress bars.
+        world_spec: the command line's ``--world`` (None: each experiment's own ``world``).
+        eye_factory: ``(world, grid_spacing_m, config) -> eye`` (``amplitudes(xy)``, ``rotated(rad)``);
+            default :class:`~neuroant.vision.WorldView`. Tests pass a synthetic eye; its name is
+            part of the fingerprint.
+        layout: the experiment's output files (glob patterns relative to ``out_dir``).
+
+    Use it as a context manager around the run: a Ctrl-C becomes :class:`RunInterrupted` (what
+    finished), and a run that fails before any stage finished removes the folder it created.
+    """
+
+    def __init__(self, out_dir: str | Path, settings: Mapping, resume: bool = False, progress: bool = True,
+                 world_spec: str | None = None, overwrite: bool = False,
+                 eye_factory: Callable[[Any, float, Any], Any] | None = None, layout: Sequence[str] = ()):
+        self.out_dir = Path(out_dir)
+        self.layout = tuple(layout)
+        existed = check_out_dir(self.out_dir, resume, overwrite, self.layout)
+        if overwrite and existed:
+            clear_outputs(self.out_dir, self.layout)
+        self._created = not existed
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        if eye_factory is not None:
+            settings = {**settings, "eye_factory": getattr(eye_factory, "__qualname__", type(eye_factory).__name__)}
+        self.store = StageStore(self.out_dir, settings, resume)
+        super().__init__(world_spec, eye_factory)
+        self.progress = progress
+        self.stage_wall_s: dict[str, float] = {}  # compute time of the stages run (not loaded) now
+        self.planned: list[str] = []  # the stages of the run, once run_stages is called
+
+    # ---- the run as a context: interrupts and failed starts -----------------------------------
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> bool:
+        if exc_type is None:
+            return False
+        if self._created and not self.store.done:  # nothing to resume: leave no folder behind
+            clear_outputs(self.out_dir, self.layout)
+            for d in (self.store.dir, self.out_dir):
+                remove_if_empty(d)
+        if issubclass(exc_type, KeyboardInterrupt) and not isinstance(exc, RunInterrupted):
+            raise RunInterrupted(self.finished(), self.out_dir) from None
+        return False
+
+    def finished(self) -> str:
+        """What this run folder holds so far, in words (the Ctrl-C message)."""
+        done = [n for n in self.planned if self.store.has(n)] if self.planned else self.store.names()
+        total = len(self.planned) or len(done)
+        if not done:
+            return "no stage finished"
+        if self.planned and len(done) == total:
+            return f"all {total} stages finished, the outputs were not all written"
+        shown = ", ".join(done[-3:])
+        return f"{len(done)} of {total} stages finished ({'..., ' if len(done) > 3 else ''}{shown})"
+
+    @property
+    def stage_wall_all_runs_s(self) -> dict[str, float]:
+        """Compute time of every finished stage, including those an earlier (interrupted) run computed."""
+        return self.store.wall_s()
+
     # ---- stages and progress -----------------------------------------------------------------
     def bar(self, total: int | None, desc: str, unit: str = "stage"):
         """A progress bar (silent with ``progress=False``)."""
         return progress_bar(self.progress, total, desc, unit)
 
-    def run_stages(self, stages: Sequence[tuple[str, Callable[[], Any]]], bar=None) -> None:
-        """Run (or reload) each ``(name, fn)`` in order; ``bar`` advances one per stage."""
-        self.planned = [name for name, _ in stages]
-        for name, fn in stages:
-            if bar is not None:
-                bar.set_postfix_str(name)
-            if not self.store.has(name):
-                self.store.run(name, fn)
-                self.stage_wall_s[name] = self.store.done[name]["wall_s"]
-            if bar is not None:
-                bar.update(1)
+    def run_stages(self, stages: Sequence[tuple[str, Callable[[], Any]] | Stage], bar=None, workers: int = 1,
+                   scheduler: Any = None) -> None:
+        """Run (or reload) each stage; ``bar`` advances one per stage.
+
+        ``stages``: :class:`~neuroant.experiments.parallel.Stage` objects or ``(name, fn)`` pairs
+        (no needs, no worker task). A stage runs once the stages it needs have finished, else in
+        the order given. ``workers=1`` and no ``scheduler``: in this process, one after the other.
+        Otherwise each stage's ``task`` runs in a worker (:mod:`.executor`) and this process saves
+        the stage files and the record; a failed stage lets the running ones finish and be saved,
+        then raises :class:`~neuroant.experiments.parallel.StageFailed` (``--resume`` reruns it).
+        """
+        from neuroant.experiments import parallel
+
+        plan = parallel.ordered([parallel.as_stage(s) for s in stages], self.store.has)
+        self.planned = [st.name for st in plan]
+        if workers == 1 and scheduler is None:
+            for st in plan:
+                if bar is not None:
+                    bar.set_postfix_str(st.name)
+                if not self.store.has(st.name):
+                    self.store.run(st.name, st.fn)
+                    self.stage_wall_s[st.name] = self.store.done[st.name]["wall_s"]
+                if bar is not None:
+                    bar.update(1)
+            return
+        parallel.run_parallel(self, plan, bar, workers, scheduler)
 
     def has(self, name: str) -> bool:
         return self.store.has(name)

@@ -1,0 +1,218 @@
+"""Where independent work runs: in this process, a local process pool, or a Dask cluster.
+
+One owner of parallelism per layer. The parent process schedules (:mod:`.parallel`); each
+worker runs one task at a time with one torch thread, so two workers on two cores never compete
+for the cores with torch's own thread pool, and a result never depends on how many threads ran
+it. A task never starts a pool itself: a sweep's runs execute their stages serially inside the
+worker (``workers=1``).
+
+- :func:`make_executor` ``(workers, scheduler)``: a :class:`concurrent.futures.Executor`.
+  ``scheduler=None``: a :class:`~concurrent.futures.ProcessPoolExecutor` of ``workers``
+  processes started with ``spawn`` (a clean interpreter: no copy of the parent's torch thread
+  pools or locks, which ``fork`` would inherit; the same start method on Linux and macOS). The
+  initializer :func:`_init_worker` sets one thread and ignores Ctrl-C (the parent handles it and
+  stops the workers). ``scheduler='tcp://HOST:8786'`` (or a ``dask.distributed`` ``Client`` /
+  ``LocalCluster``): the Client's ``get_executor()``, the same interface, so everything above
+  this module is unchanged (the optional extra ``neuroant[cluster]``).
+- :func:`call`: what a worker runs, a top-level function with picklable arguments; it sets one
+  thread, times the call and turns an exception into an :class:`Outcome` holding a short
+  traceback summary (no exception object crosses the process boundary: a custom exception may
+  not unpickle).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+import traceback
+from collections.abc import Callable
+from concurrent.futures import Executor, Future, ProcessPoolExecutor
+from dataclasses import dataclass
+from typing import Any
+
+from neuroant.errors import NeuroantError
+
+__all__ = ["ClusterUnavailable", "Outcome", "WorkersError", "call", "check_workers", "make_executor",
+           "single_thread", "slots", "usable_cores"]
+
+#: The variables that size the BLAS/OpenMP thread pools of a worker (read when a library loads).
+THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+
+
+class WorkersError(NeuroantError, ValueError):
+    """A bad ``--workers`` or ``--scheduler`` (the message names the option)."""
+
+
+class ClusterUnavailable(NeuroantError, RuntimeError):
+    """``--scheduler`` without ``dask.distributed`` installed, or a scheduler that cannot be reached."""
+
+
+def usable_cores() -> int:
+    """The cores this process may run on (its CPU affinity, e.g. a container's or a job's share)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # macOS, Windows: no affinity call
+        return max(1, os.cpu_count() or 1)
+
+
+def check_workers(workers: Any, flag: str = "--workers") -> int:
+    """``workers`` if it is an integer >= 1 (None: :func:`usable_cores`); else :class:`WorkersError`."""
+    if workers is None:
+        return usable_cores()
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise WorkersError(f"{flag} must be an integer >= 1, got {workers!r}")
+    return workers
+
+
+def single_thread() -> None:
+    """One torch (and BLAS/OpenMP) thread in this process: every worker task starts with it."""
+    for var in THREAD_VARS:
+        os.environ[var] = "1"
+    import torch
+
+    if torch.get_num_threads() != 1:
+        torch.set_num_threads(1)
+
+
+def _init_worker() -> None:
+    """A pool process's start: one thread, and Ctrl-C left to the parent (which stops the pool)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    single_thread()
+
+
+class LocalPool(ProcessPoolExecutor):
+    """A spawn-started process pool whose workers run one thread each (:func:`_init_worker`).
+
+    The worker processes inherit the parent's environment when they start, so the thread
+    variables are set in it while the pool lives (before a worker imports torch) and restored
+    on shutdown; the parent's own thread pools were sized when it loaded torch and do not change.
+    """
+
+    def __init__(self, workers: int):
+        import multiprocessing
+
+        self._saved_env = {v: os.environ.get(v) for v in THREAD_VARS}
+        os.environ.update({v: "1" for v in THREAD_VARS})
+        super().__init__(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                         initializer=_init_worker)
+        self.workers = workers
+
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        try:
+            super().shutdown(wait=wait, cancel_futures=cancel_futures)
+        finally:
+            for v, old in self._saved_env.items():
+                if old is None:
+                    os.environ.pop(v, None)
+                else:
+                    os.environ[v] = old
+
+    def terminate(self) -> None:
+        """Stop now (Ctrl-C): cancel what has not started and end the running workers."""
+        processes = list((getattr(self, "_processes", None) or {}).values())
+        self.shutdown(wait=False, cancel_futures=True)
+        for p in processes:
+            if p.is_alive():
+                p.terminate()
+        for p in processes:
+            p.join(timeout=5)
+
+
+class DaskPool(Executor):
+    """A ``dask.distributed`` Client's ``concurrent.futures`` executor; closes the Client it opened.
+
+    ``slots`` is None: every ready task is submitted at once and Dask places them (an adaptive
+    cluster, e.g. dask-jobqueue's, grows with the queue; a cap on tasks in flight would keep it small).
+    """
+
+    workers = None
+
+    def __init__(self, client, owns_client: bool):
+        self.client, self._owns = client, owns_client
+        self._executor = client.get_executor(pure=False)
+
+    def submit(self, fn, /, *args, **kwargs) -> Future:
+        return self._executor.submit(fn, *args, **kwargs)
+
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        try:
+            self._executor.shutdown(wait=wait and not cancel_futures)
+        finally:
+            if self._owns:
+                self.client.close()
+
+    def terminate(self) -> None:
+        self.shutdown(wait=False, cancel_futures=True)
+
+
+def _dask_client(scheduler):
+    try:
+        from dask.distributed import Client
+    except ImportError as e:
+        raise ClusterUnavailable("--scheduler needs Dask's distributed scheduler: pip install neuroant[cluster] "
+                                 "(or pip install 'dask[distributed]')") from e
+    if isinstance(scheduler, Client):
+        return scheduler, False
+    if isinstance(scheduler, str) and not scheduler.startswith(("tcp://", "tls://", "ucx://", "inproc://")):
+        raise WorkersError(f"--scheduler {scheduler!r}: expected a Dask scheduler address such as tcp://HOST:8786")
+    try:
+        return Client(scheduler, timeout="30s"), True
+    except OSError as e:  # unreachable: a clear line, not asyncio's traceback
+        raise ClusterUnavailable(f"--scheduler {scheduler}: cannot connect to a Dask scheduler there ({e})") from e
+
+
+def make_executor(workers: int, scheduler: Any = None) -> Executor:
+    """The executor of a run's independent tasks (use it as a context manager).
+
+    Args:
+        workers: processes of the local pool (>= 1); ignored with ``scheduler`` (the cluster's
+            workers run the tasks).
+        scheduler: None (the local pool), a Dask scheduler address (``tcp://HOST:8786``), a
+            ``dask.distributed.Client`` (left open: the caller owns it) or a ``LocalCluster``.
+    """
+    if scheduler is None:
+        return LocalPool(check_workers(workers))
+    if hasattr(scheduler, "scheduler_address") and not hasattr(scheduler, "get_executor"):  # a cluster object
+        scheduler = scheduler.scheduler_address
+    client, owns = _dask_client(scheduler)
+    return DaskPool(client, owns)
+
+
+def slots(executor: Executor) -> int | None:
+    """How many tasks to keep in flight on ``executor``: its workers, or None (no cap) for Dask."""
+    return getattr(executor, "workers", None)
+
+
+# --------------------------------------------------------------------------------------------
+# What a worker runs
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """A task's result (``value``) or its failure (``error``: a short traceback summary), and its time."""
+
+    value: Any
+    wall_s: float
+    error: str | None = None
+
+
+def summarise(exc: BaseException, frames: int = 3) -> str:
+    """``Type: message`` and the last ``frames`` frames as ``file:line in function`` (one line)."""
+    tb = traceback.extract_tb(exc.__traceback__)[-frames:]
+    where = "; ".join(f"{os.path.basename(f.filename)}:{f.lineno} in {f.name}" for f in tb)
+    msg = str(exc).strip().splitlines()
+    text = f"{type(exc).__name__}: {msg[0] if msg else ''}".rstrip(": ")
+    return f"{text} (at {where})" if where else text
+
+
+def call(fn: Callable[..., Any], *args: Any) -> Outcome:
+    """Run ``fn(*args)`` in this worker with one thread; an exception becomes ``Outcome.error``."""
+    single_thread()
+    t0 = time.perf_counter()
+    try:
+        value = fn(*args)
+    except Exception as e:  # noqa: BLE001 -- the stage's failure, whatever it is, goes to the parent by name
+        return Outcome(None, time.perf_counter() - t0, summarise(e))
+    return Outcome(value, time.perf_counter() - t0)
