@@ -7,6 +7,7 @@ Subcommands:
 - ``neuroant reproduce [...]``: the paper's experiments as figures, tables and a report.
 - ``neuroant fit [...]``: fit Learning-Vector constants to ethological statistics.
 - ``neuroant ringtest [...]``: compare vector-sum and ring-attractor fusion.
+- ``neuroant sweep SPEC.toml --out DIR [...]``: reproduce over presets x seeds x config fields, one table.
 
 Options common to every subcommand, before or after its name: ``--threads N``, ``-q``, ``-v``.
 Bad input (a :class:`~neuroant.errors.NeuroantError`) ends the command with one line on stderr
@@ -24,12 +25,13 @@ import sys
 from pathlib import Path
 
 from neuroant.errors import NeuroantError
+from neuroant.experiments.executor import add_workers_option
 
 LOG = logging.getLogger("neuroant")
 #: Bounds of ``view --scale``: 20x gives a 7200 x 2100 image, already far beyond a screen.
 SCALE_RANGE = (1, 20)
 #: What each writing subcommand's ``--out`` names; checked before any work (neuroant.paths).
-OUT_KINDS = {"world": "file", "view": "file", "reproduce": "dir", "fit": "dir", "ringtest": "dir"}
+OUT_KINDS = {"world": "file", "view": "file", "reproduce": "dir", "fit": "dir", "ringtest": "dir", "sweep": "dir"}
 #: Help for options a subcommand module registers without any (argparse shows no default then).
 _FALLBACK_HELP = {"seed": "seed of the run's random streams (>= 0)"}
 
@@ -151,16 +153,6 @@ def _common_options(sub: bool) -> argparse.ArgumentParser:
     return p
 
 
-def add_workers_option(parser: argparse.ArgumentParser, what: str) -> None:
-    """``--workers N``: worker processes (one torch thread each) for ``what``; unset: the usable cores."""
-    from neuroant.experiments.executor import usable_cores
-
-    parser.add_argument("--workers", type=int, default=None, metavar="N",
-                        help=f"worker processes for {what}, one torch thread each; 1 runs everything in this "
-                             f"process; the results are the same for any N (default: the usable cores, "
-                             f"{usable_cores()} here)")
-
-
 def _add_builtin_commands(sub, common) -> None:
     w = sub.add_parser("world", help="write the procedural default world", parents=[common],
                        formatter_class=HelpFormatter,
@@ -235,6 +227,7 @@ def build_parser() -> argparse.ArgumentParser:
 _EXTRA_COMMANDS = {
     "fit": ("fit.cli", "fit Learning-Vector constants to ethological statistics"),
     "ringtest": ("neuroant.experiments.ringtest", "compare vector-sum and ring-attractor fusion"),
+    "sweep": ("neuroant.experiments.sweep", "run reproduce over presets x seeds x config fields into one table"),
 }
 
 

@@ -75,7 +75,7 @@ def test_resume_after_interrupt_matches_uninterrupted(tmp_path, monkeypatch, cap
 
     cut = tmp_path / "cut"
     argv = ["reproduce", "--quick", "--preset", "baseline", "--agents", "2", "--seed", "5", "--no-progress",
-            "--out", str(cut)]
+            "--workers", "1", "--out", str(cut)]  # in this process: the patched stage function interrupts
     capsys.readouterr()
     with monkeypatch.context() as m:  # Ctrl-C in the second stage, through the command line
         m.setitem(rp.STAGE_FUNCS, "homing", interrupted)

@@ -33,7 +33,7 @@ from typing import Any
 
 from neuroant.errors import NeuroantError
 
-__all__ = ["ClusterUnavailable", "Outcome", "WorkersError", "call", "check_workers", "make_executor",
+__all__ = ["ClusterUnavailable", "Outcome", "WorkersError", "add_workers_option", "call", "check_workers", "make_executor",
            "single_thread", "slots", "usable_cores"]
 
 #: The variables that size the BLAS/OpenMP thread pools of a worker (read when a library loads).
@@ -63,6 +63,14 @@ def check_workers(workers: Any, flag: str = "--workers") -> int:
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise WorkersError(f"{flag} must be an integer >= 1, got {workers!r}")
     return workers
+
+
+def add_workers_option(parser, what: str) -> None:
+    """``--workers N``: worker processes (one torch thread each) for ``what``; unset: the usable cores."""
+    parser.add_argument("--workers", type=int, default=None, metavar="N",
+                        help=f"worker processes for {what}, one torch thread each; 1 runs everything in this "
+                             f"process; the results are the same for any N (default: the usable cores, "
+                             f"{usable_cores()} here)")
 
 
 def single_thread() -> None:
@@ -198,9 +206,15 @@ class Outcome:
     error: str | None = None
 
 
+#: The worker's own plumbing, left out of a failure's summary (the stage's frames are what matter).
+_PLUMBING = {os.path.abspath(__file__), os.path.join(os.path.dirname(os.path.abspath(__file__)), "parallel.py")}
+
+
 def summarise(exc: BaseException, frames: int = 3) -> str:
-    """``Type: message`` and the last ``frames`` frames as ``file:line in function`` (one line)."""
-    tb = traceback.extract_tb(exc.__traceback__)[-frames:]
+    """``Type: message`` and the last ``frames`` frames (not the worker's plumbing) as
+    ``file:line in function``, on one line."""
+    tb = [f for f in traceback.extract_tb(exc.__traceback__) if os.path.abspath(f.filename) not in _PLUMBING]
+    tb = tb[-frames:] if frames else []
     where = "; ".join(f"{os.path.basename(f.filename)}:{f.lineno} in {f.name}" for f in tb)
     msg = str(exc).strip().splitlines()
     text = f"{type(exc).__name__}: {msg[0] if msg else ''}".rstrip(": ")

@@ -382,6 +382,7 @@ def reproduce(
     overwrite: bool = False,
     workers: int = 1,
     overrides: dict[str, Any] | None = None,
+    figures: bool = True,
 ) -> dict:
     """Run the experiments and write ``figures/``, ``metrics.json``, ``walks.csv``, ``homing.csv``, ``report.md``,
     ``trajectories.csv.gz`` (``.parquet`` with pyarrow) and ``agents/<preset>.safetensors`` (+ ``.json``).
@@ -398,19 +399,22 @@ def reproduce(
         workers: worker processes for independent stages (``--workers``); 1: every stage in this
             process, as before. The outputs are the same for any number (stages are keyed by the
             seed and read only the stages they need), apart from the timing fields.
+        figures: draw ``figures/`` (False: the tables, metrics and a report without images, e.g.
+            for the many runs of a sweep).
         overrides: dotted config fields (``{"mushroom_body.eta": 0.005}``) set on every preset after
             its TOML (what a sweep varies); part of the fingerprint.
 
     Returns the metrics dict (also in ``metrics.json``).
     """
+    workers = check_workers(workers)
     from neuroant.experiments.data_files import (
         write_agent_files,
         write_trajectories_table,
     )
     from neuroant.experiments.reproduce_analysis import HOMING_COLUMNS, analyse
-    from neuroant.experiments.reproduce_report import figures, report
+    from neuroant.experiments.reproduce_report import figures as draw_figures
+    from neuroant.experiments.reproduce_report import report
 
-    workers = check_workers(workers)
     setup = prepare(out_dir, world, n_agents, presets, seed, quick, resume, config_path, progress, overwrite,
                     overrides)
     runner = setup.runner
@@ -424,7 +428,7 @@ def reproduce(
         runner.write_csv("homing.csv", analysis["homing_rows"], columns=HOMING_COLUMNS)
         bar.update(1)
         files = {"trajectories": write_trajectories_table(setup), **write_agent_files(setup)}
-        figs = figures(setup, analysis)
+        figs = draw_figures(setup, analysis) if figures else {}
         runner.record(*(setup.out_dir / f for f in figs.values()))
         runner.record(*(setup.out_dir / f for f in files.values()))
         bar.update(1)

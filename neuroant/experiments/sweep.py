@@ -1,0 +1,375 @@
+"""``neuroant sweep SPEC.toml --out DIR``: many ``reproduce`` runs (presets x seeds x config fields), one table.
+
+The spec (an example: ``neuroant/experiments/configs/sweep_example.toml``)::
+
+    [sweep]
+    presets = ["baseline", "reduced-vision"]   # preset names, as reproduce's --preset
+    seeds = [0, 1, 2]
+    agents = 3                                 # optional (unset: reproduce's default)
+    quick = true                               # optional: the quick overlay (default false)
+    world = "default"                          # optional: 'default', 'empty' or a world file
+    config = "fitted.toml"                     # optional: reproduce's --config
+    figures = false                            # optional: each run's figures/ (default true)
+    [sweep.grid]                               # optional: the cartesian product of these fields
+    "mushroom_body.eta" = [0.01, 0.005]
+    # or instead of [sweep.grid], a list of explicit override sets:
+    # [[sweep.runs]]
+    # "mushroom_body.eta" = 0.01
+
+Config fields are dotted names, ``section.field`` of the model config or ``experiment.field``,
+set on the preset after its TOML (so a swept value wins over the preset's). Relative paths in
+the spec are relative to the spec's folder.
+
+Each run is one preset x one seed x one set of overrides: a ``reproduce`` run (``workers=1``:
+its stages run serially inside the worker, so pools never nest) in ``DIR/runs/<run-id>/``, with
+a stable id from its settings (``<preset>-seed<S>-<8 hex digits>``). The runs are the sweep's
+unit of parallel work, on the same executor as reproduce's stages (:mod:`.executor`): a local
+process pool (``--workers``) or a Dask cluster (``--scheduler tcp://HOST:8786``; the workers
+must see ``DIR``, e.g. a shared file system, as on an HPC cluster).
+
+``DIR/results.csv`` is tidy: one row per run x agent x walk (the rows of the run's ``walks.csv``)
+with the run id, preset, seed and each swept field, the walk's measures, and ``homing_success``
+(the agent's success rate over the releases of the homing test after that walk; empty for a
+preset without a homing stage) with ``homing_releases``. The rows follow the spec's order, not
+the order in which runs finished, so the table is the same for any executor. ``--resume`` skips
+the runs whose folder is complete (``report.md`` written) and resumes the others stage by stage.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import itertools
+import json
+import tomllib
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from neuroant import __version__
+from neuroant.analysis.report import atomic_write_json, write_csv
+from neuroant.config import ConfigError
+from neuroant.errors import NeuroantError
+from neuroant.experiments.config import PRESETS
+from neuroant.experiments.executor import add_workers_option, check_workers, make_executor
+from neuroant.experiments.outputs import RunInterrupted, check_out_dir, clear_outputs, remove_if_empty
+from neuroant.experiments.parallel import Job, StageFailed, run_jobs
+from neuroant.experiments.runner import fingerprint, progress_bar
+from neuroant.integrity import file_digest
+
+#: The sweep's own files in ``DIR`` (the runs' files are each run's own layout).
+LAYOUT = ("sweep.json", "results.csv")
+SPEC_KEYS = ("presets", "seeds", "agents", "quick", "world", "config", "figures", "grid", "runs")
+FIRST_COLUMNS = ("run_id", "preset", "seed")
+
+
+class SweepError(NeuroantError, ValueError):
+    """A bad sweep spec (the message names the file and the key)."""
+
+
+class SweepFailed(StageFailed):
+    """Runs of a sweep that failed (each named with a traceback summary); the others are saved."""
+
+    what = "run"
+
+
+@dataclass(frozen=True)
+class SweepRun:
+    """One run of a sweep: a preset, a seed and the overrides, with the spec's common settings."""
+
+    run_id: str
+    preset: str
+    seed: int
+    overrides: dict[str, Any] = field(default_factory=dict)
+    agents: int | None = None
+    quick: bool = False
+    world: str | None = None
+    config: str | None = None
+    figures: bool = True
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """A checked spec: its runs in order, and the names of the swept fields."""
+
+    path: Path
+    runs: list[SweepRun]
+    fields: list[str]
+
+
+# --------------------------------------------------------------------------------------------
+# The spec
+# --------------------------------------------------------------------------------------------
+
+
+def _list(table: Mapping, key: str, where: str, kind: type | tuple, check=None) -> list:
+    value = table.get(key)
+    if not isinstance(value, list) or not value:
+        raise SweepError(f"{where}: sweep.{key} must be a non-empty list, got {value!r}")
+    for v in value:
+        if isinstance(v, bool) or not isinstance(v, kind) or (check is not None and not check(v)):
+            raise SweepError(f"{where}: sweep.{key}: {v!r} is not a valid entry")
+    return value
+
+
+def _override_sets(table: Mapping, where: str) -> list[dict[str, Any]]:
+    """The spec's override sets: the grid's cartesian product, the runs' list, or one empty set."""
+    if "grid" in table and "runs" in table:
+        raise SweepError(f"{where}: give sweep.grid or [[sweep.runs]], not both")
+    if "grid" in table:
+        grid = table["grid"]
+        if not isinstance(grid, dict) or not grid:
+            raise SweepError(f"{where}: sweep.grid must be a table of field = [values], got {grid!r}")
+        for k, v in grid.items():
+            if not isinstance(v, list) or not v:
+                raise SweepError(f"{where}: sweep.grid.{k!r} must be a non-empty list of values, got {v!r}")
+        return [dict(zip(grid, combo)) for combo in itertools.product(*grid.values())]
+    if "runs" in table:
+        runs = table["runs"]
+        if not isinstance(runs, list) or not runs or not all(isinstance(r, dict) for r in runs):
+            raise SweepError(f"{where}: sweep.runs must be a non-empty list of tables ([[sweep.runs]]), got {runs!r}")
+        return [dict(r) for r in runs]
+    return [{}]
+
+
+def _relative(value: Any, key: str, base: Path, where: str) -> str | None:
+    if value is None:
+        return None
+    if not isinstance(value, str) or not value:
+        raise SweepError(f"{where}: sweep.{key} must be a string, got {value!r}")
+    if key == "world" and value in ("default", "empty"):
+        return value
+    p = Path(value) if Path(value).is_absolute() else base / value
+    if not p.is_file():
+        raise SweepError(f"{where}: sweep.{key} = {value!r}: no such file ({p})")
+    return str(p.resolve())
+
+
+def run_id(preset: str, seed: int, settings: Mapping[str, Any]) -> str:
+    """``<preset>-seed<S>-<8 hex digits of the run's settings>``: stable, readable, unique."""
+    return f"{preset}-seed{seed}-{fingerprint(settings)[:8]}"
+
+
+def load_spec(path: str | Path) -> SweepSpec:
+    """Read and check a sweep spec (:class:`SweepError` naming the file and the bad key)."""
+    from neuroant.experiments.reproduce import build_presets
+
+    path = Path(path)
+    where = str(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as e:
+        raise SweepError(f"{where}: cannot read the sweep spec ({e})") from e
+    except tomllib.TOMLDecodeError as e:
+        raise SweepError(f"{where}: not valid TOML: {e}") from e
+    table = data.get("sweep")
+    if not isinstance(table, dict) or set(data) - {"sweep"}:
+        raise SweepError(f"{where}: the spec must hold one [sweep] table (and nothing else)")
+    unknown = sorted(set(table) - set(SPEC_KEYS))
+    if unknown:
+        raise SweepError(f"{where}: unknown key sweep.{unknown[0]} (known: {', '.join(SPEC_KEYS)})")
+    presets = _list(table, "presets", where, str)
+    for p in presets:
+        if p not in PRESETS:
+            raise SweepError(f"{where}: sweep.presets: unknown preset {p!r} (choose from {', '.join(PRESETS)})")
+    seeds = _list(table, "seeds", where, int, lambda s: s >= 0)
+    agents = table.get("agents")
+    if agents is not None and (isinstance(agents, bool) or not isinstance(agents, int) or agents < 1):
+        raise SweepError(f"{where}: sweep.agents must be an integer >= 1, got {agents!r}")
+    quick, figures = table.get("quick", False), table.get("figures", True)
+    for key, flag in (("quick", quick), ("figures", figures)):
+        if not isinstance(flag, bool):
+            raise SweepError(f"{where}: sweep.{key} must be true or false, got {flag!r}")
+    world = _relative(table.get("world"), "world", path.parent, where)
+    config = _relative(table.get("config"), "config", path.parent, where)
+    sets = _override_sets(table, where)
+    fields = list(dict.fromkeys(k for s in sets for k in s))
+    runs = []
+    for overrides in sets:
+        for preset in presets:
+            try:  # every run's configs, checked here: a bad field fails the sweep before any run
+                build_presets([preset], quick, config, overrides)
+            except (ConfigError, NeuroantError) as e:
+                raise SweepError(f"{where}: {e}") from e
+            for seed in seeds:
+                settings = {"preset": preset, "seed": seed, "overrides": overrides, "agents": agents,
+                            "quick": quick, "world": world, "world_sha": file_digest(world),
+                            "config": config, "config_sha": file_digest(config)}
+                runs.append(SweepRun(run_id(preset, seed, settings), preset, seed, overrides, agents, quick,
+                                     world, config, figures))
+    ids = [r.run_id for r in runs]
+    if len(set(ids)) != len(ids):
+        raise SweepError(f"{where}: the spec lists a run twice ({next(i for i in ids if ids.count(i) > 1)})")
+    return SweepSpec(path, runs, fields)
+
+
+# --------------------------------------------------------------------------------------------
+# Runs and the table
+# --------------------------------------------------------------------------------------------
+
+
+def is_complete(folder: Path) -> bool:
+    """A run folder whose run finished: its report (written last) and tables are there."""
+    return all((folder / f).is_file() for f in ("metrics.json", "walks.csv", "homing.csv", "report.md"))
+
+
+def run_one(run: SweepRun, runs_dir: str) -> str:
+    """What a worker runs: one ``reproduce`` in ``runs_dir/<run-id>`` (resuming a partial one)."""
+    from neuroant.experiments.reproduce import reproduce
+
+    reproduce(out_dir=Path(runs_dir) / run.run_id, world=run.world, n_agents=run.agents, presets=[run.preset],
+              seed=run.seed, quick=run.quick, resume=True, config_path=run.config, progress=False, workers=1,
+              overrides=run.overrides or None, figures=run.figures)
+    return run.run_id
+
+
+def _read_csv(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="", encoding="utf-8") as fh:
+        return list(csv.DictReader(fh))
+
+
+def result_rows(spec: SweepSpec, runs_dir: Path) -> list[dict[str, Any]]:
+    """The tidy table (module docstring) of the spec's complete runs, in the spec's order."""
+    rows = []
+    for run in spec.runs:
+        folder = runs_dir / run.run_id
+        if not is_complete(folder):
+            continue
+        success: dict[tuple[str, str], list[bool]] = {}
+        for h in _read_csv(folder / "homing.csv"):
+            success.setdefault((h["agent"], h["stage"]), []).append(h["success"] == "True")
+        head = {"run_id": run.run_id, "preset": run.preset, "seed": run.seed,
+                **{f: run.overrides.get(f) for f in spec.fields}}
+        for w in _read_csv(folder / "walks.csv"):
+            hs = success.get((w["agent"], w["walk"]))
+            rows.append({**head, **{k: v for k, v in w.items() if k != "preset"},
+                         "homing_success": None if hs is None else sum(hs) / len(hs),
+                         "homing_releases": None if hs is None else len(hs)})
+    return rows
+
+
+def _prepare_out(out: Path, spec: SweepSpec, resume: bool, overwrite: bool) -> None:
+    from neuroant.experiments.reproduce import LAYOUT as RUN_LAYOUT
+
+    check_out_dir(out, resume, overwrite, LAYOUT)
+    if overwrite and (out / "sweep.json").is_file():  # each earlier run's own files, then the sweep's
+        try:
+            old = json.loads((out / "sweep.json").read_text())
+            old_ids = [r["run_id"] for r in old.get("runs", []) if isinstance(r.get("run_id"), str)]
+        except (OSError, ValueError, AttributeError, TypeError):
+            old_ids = []
+        for rid in old_ids:
+            folder = out / "runs" / rid
+            if folder.is_dir() and folder.resolve().is_relative_to((out / "runs").resolve()):
+                clear_outputs(folder, RUN_LAYOUT)
+                for d in (folder / "stages", folder):
+                    remove_if_empty(d)
+        clear_outputs(out, LAYOUT)
+    (out / "runs").mkdir(parents=True, exist_ok=True)
+
+
+def _record(out: Path, spec: SweepSpec, status: Mapping[str, str]) -> None:
+    atomic_write_json(out / "sweep.json", {
+        "spec": str(spec.path), "spec_sha256": file_digest(str(spec.path)), "version": __version__,
+        "fields": spec.fields, "runs": [{**asdict(r), "status": status.get(r.run_id, "pending")} for r in spec.runs]})
+
+
+def sweep(spec_path: str | Path, out_dir: str | Path, workers: int | None = None, scheduler: Any = None,
+          resume: bool = False, overwrite: bool = False, progress: bool = True) -> dict[str, Any]:
+    """Run a sweep (module docstring); returns ``{"runs", "ran", "skipped", "rows", "results"}``.
+
+    Args:
+        workers: local worker processes (None: the usable cores; 1: every run in this process).
+        scheduler: a Dask scheduler address (``tcp://HOST:8786``), ``Client`` or ``LocalCluster``:
+            the runs go to its workers instead (``workers`` is then unused).
+        resume: skip the complete runs of a previous sweep in ``out_dir``, resume the others.
+        overwrite: delete a previous sweep's files (and its runs' files) in ``out_dir`` first.
+
+    Raises :class:`SweepFailed` (after writing the table of the runs that finished) if runs failed.
+    """
+    workers = check_workers(workers)
+    spec = load_spec(spec_path)
+    out = Path(out_dir).resolve()
+    _prepare_out(out, spec, resume, overwrite)
+    runs_dir = out / "runs"
+    status = {r.run_id: "finished before" for r in spec.runs if resume and is_complete(runs_dir / r.run_id)}
+    todo = [r for r in spec.runs if r.run_id not in status]
+    _record(out, spec, status)
+    failures: dict[str, str] = {}
+    bar = progress_bar(progress, len(spec.runs), "sweep", unit="run")
+    bar.update(len(spec.runs) - len(todo))
+
+    def finished(job: Job, outcome) -> None:
+        status[job.name] = "finished"
+        _record(out, spec, status)
+
+    try:
+        with bar:
+            if todo and workers == 1 and scheduler is None:
+                failures = _serial(todo, runs_dir, finished, bar)
+            elif todo:
+                jobs = [Job(r.run_id, run_one, lambda r=r: (r, str(runs_dir))) for r in todo]
+                with make_executor(workers, scheduler) as executor:
+                    failures, _ = run_jobs(executor, jobs, lambda n: True, finished, keep_going=True, bar=bar)
+    except KeyboardInterrupt:
+        n_done = sum(1 for r in spec.runs if is_complete(runs_dir / r.run_id))
+        raise RunInterrupted(f"{n_done} of {len(spec.runs)} runs finished", out) from None
+    status.update({n: "failed" for n in failures})
+    _record(out, spec, status)
+    rows = result_rows(spec, runs_dir)
+    columns = [*FIRST_COLUMNS, *spec.fields]
+    write_csv(out / "results.csv", rows, columns=None if rows else columns)
+    if failures:
+        raise SweepFailed(failures, [], str(out))
+    return {"runs": len(spec.runs), "ran": len(todo), "skipped": len(spec.runs) - len(todo), "rows": len(rows),
+            "results": out / "results.csv"}
+
+
+def _serial(todo: list[SweepRun], runs_dir: Path, done, bar) -> dict[str, str]:
+    """``workers=1``: the runs one after the other in this process (a failed run does not stop the others)."""
+    from neuroant.experiments.executor import Outcome, summarise
+
+    failures = {}
+    for r in todo:
+        bar.set_postfix_str(r.run_id)
+        try:
+            run_one(r, str(runs_dir))
+        except Exception as e:  # noqa: BLE001 -- as in a worker: the run fails by name, the others go on
+            failures[r.run_id] = summarise(e)
+            continue
+        done(Job(r.run_id, run_one, lambda: ()), Outcome(r.run_id, 0.0))
+        bar.update(1)
+    return failures
+
+
+# --------------------------------------------------------------------------------------------
+# Command line
+# --------------------------------------------------------------------------------------------
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    res = sweep(args.spec, args.out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
+                overwrite=args.overwrite, progress=not args.no_progress)
+    print(f"wrote {res['results']}: {res['rows']} rows from {res['runs']} runs "
+          f"({res['ran']} run now, {res['skipped']} finished before)")
+    return 0
+
+
+def add_parser(subparsers, name: str = "sweep", help: str = "run a grid of reproduce runs into one table"):
+    """Register ``neuroant sweep`` on an ``argparse`` subparsers object; returns the parser."""
+    p = subparsers.add_parser(name, help=help, description=(
+        "Run reproduce for every preset x seed x config-field combination of SPEC (a TOML with a [sweep] table; "
+        "example: neuroant/experiments/configs/sweep_example.toml), each in DIR/runs/<run-id>/, and write one tidy "
+        "table, DIR/results.csv (one row per run x agent x walk)."))
+    p.add_argument("spec", help="the sweep spec (TOML)")
+    p.add_argument("--out", required=True, help="output folder")
+    add_workers_option(p, "runs (each run's stages run serially in its worker)")
+    p.add_argument("--scheduler", default=None, metavar="tcp://HOST:8786",
+                   help="run on a Dask distributed cluster (pip install neuroant[cluster]); DIR must be visible "
+                        "to its workers")
+    p.add_argument("--resume", action="store_true", help="skip the runs that finished, resume the others")
+    p.add_argument("--overwrite", action="store_true", help="delete a previous sweep's outputs in --out first")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_sweep)
+    return p
