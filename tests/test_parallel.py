@@ -3,16 +3,21 @@
 from __future__ import annotations
 
 import json
+
 import pytest
-import torch
+from stage_tasks import Fail, Value
 
 import neuroant.experiments.reproduce as rp
 from neuroant.cli import main as cli_main
-from neuroant.experiments.executor import WorkersError, check_workers, make_executor, usable_cores
+from neuroant.experiments.executor import (
+    WorkersError,
+    check_workers,
+    make_executor,
+    usable_cores,
+)
 from neuroant.experiments.outputs import RunInterrupted
 from neuroant.experiments.parallel import Stage, StageFailed, ordered
 from neuroant.experiments.runner import Runner, StageError
-from stage_tasks import Fail, Value
 
 TIMING = ("wall_time_s", "stage_wall_s")
 
@@ -26,14 +31,14 @@ def _stage(runner: Runner, name: str, task, needs: tuple[str, ...] = ()) -> Stag
 
 
 def test_ordered_runs_a_stage_after_what_it_needs():
-    a, b, c = (Stage(n, lambda: {}, needs=nd) for n, nd in (("a", ("c",)), ("b", ()), ("c", ("b",))))
+    a, b, c = (Stage(n, dict, needs=nd) for n, nd in (("a", ("c",)), ("b", ()), ("c", ("b",))))
     assert [s.name for s in ordered([a, b, c], lambda n: False)] == ["b", "c", "a"]
     assert [s.name for s in ordered([b, c], lambda n: False)] == ["b", "c"]  # already in order: unchanged
     with pytest.raises(StageError, match="needs 'zz', which is not a stage"):
-        ordered([Stage("a", lambda: {}, needs=("zz",))], lambda n: False)
-    assert ordered([Stage("a", lambda: {}, needs=("zz",))], lambda n: n == "zz")  # finished earlier: fine
+        ordered([Stage("a", dict, needs=("zz",))], lambda n: False)
+    assert ordered([Stage("a", dict, needs=("zz",))], lambda n: n == "zz")  # finished earlier: fine
     with pytest.raises(StageError, match="cycle"):
-        ordered([Stage("a", lambda: {}, needs=("b",)), Stage("b", lambda: {}, needs=("a",))], lambda n: False)
+        ordered([Stage("a", dict, needs=("b",)), Stage("b", dict, needs=("a",))], lambda n: False)
 
 
 def test_reproduce_stages_declare_their_needs(tmp_path):

@@ -5,6 +5,10 @@
 - :mod:`neuroant.experiments.outputs` -- ``--out`` checks, ``--overwrite``'s layout, the Ctrl-C line.
 - :mod:`neuroant.experiments.reproduce` -- the paper's experiments (``neuroant reproduce``).
 - :mod:`neuroant.experiments.ringtest` -- vector sum against ring attractor (``neuroant ringtest``).
+- :mod:`neuroant.experiments.executor` -- where independent work runs: this process, a local process
+  pool (``--workers``) or a Dask cluster (``--scheduler``).
+- :mod:`neuroant.experiments.parallel` -- stages as a DAG in worker processes; the parent owns the record.
+- :mod:`neuroant.experiments.sweep`   -- presets x seeds x config fields as runs, one table (``neuroant sweep``).
 
 **A new experiment** is one module here (its stages as functions of the runner, then analysis,
 figures and report) and one TOML in ``configs/``; the CLI registers it as a subcommand. A preset

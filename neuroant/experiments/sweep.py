@@ -52,8 +52,17 @@ from neuroant.analysis.report import atomic_write_json, write_csv
 from neuroant.config import ConfigError
 from neuroant.errors import NeuroantError
 from neuroant.experiments.config import PRESETS
-from neuroant.experiments.executor import add_workers_option, check_workers, make_executor
-from neuroant.experiments.outputs import RunInterrupted, check_out_dir, clear_outputs, remove_if_empty
+from neuroant.experiments.executor import (
+    add_workers_option,
+    check_workers,
+    make_executor,
+)
+from neuroant.experiments.outputs import (
+    RunInterrupted,
+    check_out_dir,
+    clear_outputs,
+    remove_if_empty,
+)
 from neuroant.experiments.parallel import Job, StageFailed, run_jobs
 from neuroant.experiments.runner import fingerprint, progress_bar
 from neuroant.integrity import file_digest
