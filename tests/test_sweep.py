@@ -124,3 +124,21 @@ def test_a_local_pool_and_a_dask_cluster_give_the_serial_table(serial, tmp_path)
         res = sweep(spec, tmp_path / "dask", scheduler=cluster, progress=False)
     assert res["ran"] == 6
     assert (tmp_path / "dask" / "results.csv").read_bytes() == expected
+
+
+def test_a_failed_run_is_named_and_the_others_are_kept(tmp_path):
+    from neuroant.experiments.sweep import SweepFailed
+
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"not a world")  # a file, so the spec passes; loading it fails in the run
+    spec = _spec(tmp_path, SPEC.replace('seeds = [0, 1, 2]', 'seeds = [0]').replace('"reduced-vision", ', "")
+                 .replace('world = "empty"\n', "")  # each preset's own world: the override below applies
+                 .replace('[sweep.grid]\n"homing.max_steps" = [30]',
+                          f'[[sweep.runs]]\n"homing.max_steps" = 30\n[[sweep.runs]]\n"experiment.world" = "{bad}"'))
+    with pytest.raises(SweepFailed, match=r"run 'empty-world-seed0-\w+' failed: .*add --resume") as e:
+        sweep(spec, tmp_path / "out", workers=1, progress=False)
+    (failed,) = e.value.failures
+    record = {r["run_id"]: r["status"] for r in json.loads((tmp_path / "out" / "sweep.json").read_text())["runs"]}
+    assert record.pop(failed) == "failed" and list(record.values()) == ["finished"]
+    rows = _table(tmp_path / "out" / "results.csv")
+    assert {r["run_id"] for r in rows} == set(record) and len(rows) == 2  # the finished run's two walks

@@ -58,10 +58,13 @@ __all__ = [
     "Runner",
     "StageError",
     "StageStore",
+    "WorldsAndEyes",
     "check_plain",
     "fingerprint",
     "flatten",
+    "load_stage",
     "sha256_file",
+    "stage_bytes",
     "world_identity",
 ]
 
