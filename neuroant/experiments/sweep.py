@@ -375,8 +375,8 @@ def add_parser(subparsers, name: str = "sweep", help: str = "run a grid of repro
     p.add_argument("--out", required=True, help="output folder")
     add_workers_option(p, "runs (each run's stages run serially in its worker)")
     p.add_argument("--scheduler", default=None, metavar="tcp://HOST:8786",
-                   help="run on a Dask distributed cluster (pip install neuroant[cluster]); DIR must be visible "
-                        "to its workers")
+                   help="run on a Dask distributed cluster (pip install neuroant[cluster]; --workers is then "
+                        "unused); DIR and the spec's files must be visible to its workers")
     p.add_argument("--resume", action="store_true", help="skip the runs that finished, resume the others")
     p.add_argument("--overwrite", action="store_true", help="delete a previous sweep's outputs in --out first")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
