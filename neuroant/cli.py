@@ -7,6 +7,7 @@ Subcommands:
 - ``neuroant reproduce [...]``: the paper's experiments as figures, tables and a report.
 - ``neuroant fit [...]``: fit Learning-Vector constants to ethological statistics.
 - ``neuroant ringtest [...]``: compare vector-sum and ring-attractor fusion.
+- ``neuroant sweep SPEC.toml --out DIR [...]``: reproduce over presets x seeds x config fields, one table.
 
 Options common to every subcommand, before or after its name: ``--threads N``, ``-q``, ``-v``.
 Bad input (a :class:`~neuroant.errors.NeuroantError`) ends the command with one line on stderr
@@ -24,12 +25,13 @@ import sys
 from pathlib import Path
 
 from neuroant.errors import NeuroantError
+from neuroant.experiments.executor import add_workers_option
 
 LOG = logging.getLogger("neuroant")
 #: Bounds of ``view --scale``: 20x gives a 7200 x 2100 image, already far beyond a screen.
 SCALE_RANGE = (1, 20)
 #: What each writing subcommand's ``--out`` names; checked before any work (neuroant.paths).
-OUT_KINDS = {"world": "file", "view": "file", "reproduce": "dir", "fit": "dir", "ringtest": "dir"}
+OUT_KINDS = {"world": "file", "view": "file", "reproduce": "dir", "fit": "dir", "ringtest": "dir", "sweep": "dir"}
 #: Help for options a subcommand module registers without any (argparse shows no default then).
 _FALLBACK_HELP = {"seed": "seed of the run's random streams (>= 0)"}
 
@@ -128,6 +130,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         config_path=args.config,
         progress=not args.no_progress,
         overwrite=args.overwrite,
+        workers=args.workers,
     )
     print(f"wrote {Path(args.out) / 'report.md'}")  # the one line a script needs, bars or not
     return 0
@@ -186,6 +189,7 @@ def _add_builtin_commands(sub, common) -> None:
     r.add_argument("--resume", action="store_true", help="continue an interrupted run from its last finished stage")
     r.add_argument("--overwrite", action="store_true", help="delete the outputs of a previous run in --out and start afresh")
     r.add_argument("--no-progress", action="store_true", help="no progress bars (the final line still says where the report is)")
+    add_workers_option(r, "independent stages")
     r.set_defaults(func=_cmd_reproduce)
 
 
@@ -223,6 +227,7 @@ def build_parser() -> argparse.ArgumentParser:
 _EXTRA_COMMANDS = {
     "fit": ("fit.cli", "fit Learning-Vector constants to ethological statistics"),
     "ringtest": ("neuroant.experiments.ringtest", "compare vector-sum and ring-attractor fusion"),
+    "sweep": ("neuroant.experiments.sweep", "run reproduce over presets x seeds x config fields into one table"),
 }
 
 
