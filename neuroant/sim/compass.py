@@ -66,7 +66,9 @@ def temporal_compass(r_mbon: torch.Tensor, lv_state, heading_rad: torch.Tensor, 
 
     ``shift = clip(floor(gain * (r_mbon - r_mbon_prev)), 0, 3)`` steps of the 8-column TB1 ring,
     45 deg each, counter-clockwise; ``r_mbon_prev`` is the last value in the visual offset map's
-    window (no previous view: no change).
+    window (no previous view: no change). The default gain, 0.1, makes one shift per 10 units of
+    rise: about the s.d. of the MBON change between 5 cm steps after LW4 on World.mat (8-10), so
+    only a rise beyond that noise turns the agent.
     """
     prev = lv_state.window[:, -1].to(r_mbon.dtype)
     change = torch.where(lv_state.n_observed > 0, r_mbon - prev, torch.zeros_like(r_mbon))

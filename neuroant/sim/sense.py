@@ -6,10 +6,12 @@ before learning, spec section 5); the probes of agents taking a Learning-Vector 
 after learning and give theta_V, the probe direction of lowest novelty; then each cue of the
 Learning-Vector layer reports its familiarity and direction. Views and probes are rendered in
 one call of the eye. theta_V comes from the compass ``Senses.compass`` names
-(:mod:`neuroant.sim.compass`); only the probe compass reads probes. Where every probe of an agent is equally novel (a world without objects),
-vision has no direction: the spec's "lowest novelty" picks none, so the percept marks it
-(``direction_on``) instead of letting the first probe's direction (east) stand in for it; a tie
-between some of the probes keeps the first of the tied directions.
+(:mod:`neuroant.sim.compass`); only the probe compass reads probes. Where every probe of an
+agent is equally novel (a world without objects), vision has no direction: the spec's "lowest
+novelty" picks none, so the percept marks it (``direction_on``) instead of letting the first
+probe's direction (east) stand in for it; a tie between some of the probes keeps the first of
+the tied directions. The rotational compass marks it the same way when every scanned heading is
+equally familiar (no snapshot yet).
 
 A batch may hold several walkers per mushroom-body agent (the homing test releases each agent
 from 64 points): ``B = n_agents x W``, agent-major, and the MB reads each agent's ``W x V``
