@@ -245,8 +245,8 @@ def _comparisons(md: Markdown, setup: Setup, m: dict, figs: dict[str, str]) -> N
                      "Prediction: exploration turns inward (a higher inward index), more so in experienced agents. "
                      "Holm over every comparison of this table.")
         md.paragraph("Effect on the inward index (rotated − control, same agents; 95% bootstrap CI): " + "; ".join(
-            f"rotated after LW{c} ({v['label']}): {v['inward_index_effect']['mean']:+.3f} "
-            f"[{v['inward_index_effect']['ci95'][0]:+.3f}, {v['inward_index_effect']['ci95'][1]:+.3f}]"
+            f"rotated after LW{c} ({v['label']}): {v['inward_index_effect']['mean']:+.2g} "
+            f"[{v['inward_index_effect']['ci95'][0]:+.2g}, {v['inward_index_effect']['ci95'][1]:+.2g}]"
             for c, v in pr["conditions"].items()) + ". The learning walks steer by the spec's probe compass; the "
             "rotational compass (nest-facing snapshots) steers only the homing test, so it does not enter this prediction.")
         md.table([{"rotated after": f"LW{c}", **v} for c, v in pr["conditions"].items()],
