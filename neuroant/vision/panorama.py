@@ -107,43 +107,33 @@ class LowResPanorama:
                 break
         return g
 
-    def _plan(self, shifts_px: torch.Tensor, g: int | None = None):
-        """What a turn reads: block width ``g``, the block columns ``at (J, T)`` each needed
-        filtered column sums, their weights ``(T,)``, and ``where (K, w)`` each view's columns in J."""
-        W = self.spec.n_cols
-        g = self.block(shifts_px) if g is None else g
-        cols = (torch.arange(self.width)[None, :] * self.stride + shifts_px.long()[:, None]) % W  # (K, w)
-        if bool((cols % g).any()):
-            raise VisionInputError(f"shifts {shifts_px.tolist()} are not multiples of the block width {g}")
-        need, where = torch.unique(cols // g, return_inverse=True)  # block columns read, (K, w) into them
-        kg = self.kernel.view(-1, g)[:, 0]  # per-column weight of each block of the kernel
-        taps = kg.nonzero()[:, 0]
-        return g, (need[:, None] + taps[None, :]) % (W // g), kg[taps], where
-
     def turn(self, blocks: torch.Tensor, shifts_px: torch.Tensor) -> torch.Tensor:
         """Views ``(b, K, h w)`` turned by ``shifts_px (K,)`` pixels from the block rows
         ``blocks (b, h, W / g)`` (:meth:`block_rows`); ``g`` is read off their width.
 
-        One gather: view pixel ``(k, r, c)`` sums the kernel's ``T`` block columns of row ``r``
-        that coarse column ``c`` at shift ``k`` covers (:meth:`_turn_index`, cached per shift set).
+        The kernel's few taps filter every block column first (``T`` rolls of ``h W / g`` values),
+        then one gather picks each view's columns (:meth:`_turn_index`, cached per shift set).
         """
         b, h, n_blocks = blocks.shape
-        index, weights = self._turn_index(shifts_px, self.spec.n_cols // n_blocks)
-        K = shifts_px.shape[0]
-        picked = blocks.reshape(b, h * n_blocks).index_select(1, index).view(b, K * self.n_pixels, -1)  # (b, K P, T)
-        out = picked[:, :, 0] * weights[0]
-        for t in range(1, weights.shape[0]):  # the kernel's few taps: elementwise beats a product of width T
-            out += picked[:, :, t] * weights[t]
-        return out.view(b, K, self.n_pixels)
+        taps, weights, index = self._turn_index(shifts_px, self.spec.n_cols // n_blocks)
+        filtered = torch.roll(blocks, -taps[0], dims=-1) * weights[0] if taps[0] else blocks * weights[0]
+        for t in range(1, len(taps)):
+            filtered += torch.roll(blocks, -taps[t], dims=-1) * weights[t]
+        views = filtered.reshape(b, h * n_blocks).index_select(1, index)
+        return views.view(b, shifts_px.shape[0], self.n_pixels)
 
-    def _turn_index(self, shifts_px: torch.Tensor, g: int) -> tuple[torch.Tensor, torch.Tensor]:
+    def _turn_index(self, shifts_px: torch.Tensor, g: int) -> tuple[list[int], list[float], torch.Tensor]:
         key = (tuple(shifts_px.tolist()), g)
         if key not in self._turn_cache:
-            _, at, weights, where = self._plan(shifts_px, g)  # at (J, T), where (K, w)
-            n_blocks = self.spec.n_cols // g
-            rows = torch.arange(self.height)[None, :, None, None] * n_blocks  # (1, h, 1, 1)
-            index = rows + at[where][:, None, :, :]  # (K, h, w, T): row r's block columns
-            self._turn_cache[key] = (index.reshape(-1), weights)
+            W = self.spec.n_cols
+            cols = (torch.arange(self.width)[None, :] * self.stride + shifts_px.long()[:, None]) % W  # (K, w)
+            if bool((cols % g).any()):
+                raise VisionInputError(f"shifts {shifts_px.tolist()} are not multiples of the block width {g}")
+            kg = self.kernel.view(-1, g)[:, 0]  # per-column weight of each block of the kernel
+            taps = kg.nonzero()[:, 0]
+            rows = torch.arange(self.height)[None, :, None] * (W // g)  # (1, h, 1)
+            index = (rows + (cols // g)[:, None, :]).reshape(-1)  # (K h w): row r's block column of (k, c)
+            self._turn_cache[key] = (taps.tolist(), kg[taps].tolist(), index)
         return self._turn_cache[key]
 
     @staticmethod
