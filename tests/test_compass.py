@@ -60,6 +60,18 @@ def test_scan_equals_cv2_resize_of_the_turned_view(eye, interpolation):
         np.testing.assert_allclose(views[:, k].numpy(), ref, atol=1e-6)
 
 
+@pytest.mark.parametrize("interpolation, step, block", [("area", 15, 5), ("area", 10, 10), ("linear", 10, 2), ("linear", 15, 1)])
+def test_every_scan_step_has_a_block_width(eye, interpolation, step, block):
+    """The block width divides the scan step and the stride; a 10-deg linear scan once failed here."""
+    pan = LowResPanorama(eye.panorama_spec, interpolation=interpolation)
+    shifts = scan_shifts(pan, step)
+    assert pan.block(shifts) == block
+    xy = torch.tensor([[0.5, -0.7]], dtype=torch.float64)
+    sky = eye.sky(xy, torch.zeros(1, dtype=torch.float64))
+    ref = np.stack([resize(1.0 - torch.roll(sky, -d, dims=2)[0].numpy(), 36, 10, interpolation).ravel() for d in shifts.tolist()])
+    np.testing.assert_allclose(pan.scan(sky, shifts)[0].numpy(), ref, atol=1e-6)
+
+
 def test_bad_panoramas_are_refused(eye):
     with pytest.raises(VisionInputError, match="width 7 must divide"):
         LowResPanorama(eye.panorama_spec, width=7)

@@ -100,12 +100,11 @@ class LowResPanorama:
         g0 = self.stride
         for v in shifts_px.tolist():
             g0 = math.gcd(g0, int(v) % W)
-        blocks = self.kernel.view(-1, 1)
-        for g in range(g0, 0, -1):  # the divisors of g0, widest first (g = 1 always qualifies)
-            blocks = self.kernel.view(-1, g)
-            if g0 % g == 0 and bool((blocks == blocks[:, :1]).all()):
-                break
-        return g
+        for g in (d for d in range(g0, 0, -1) if g0 % d == 0):  # g0's divisors, widest first (1 always qualifies)
+            blocks = self.kernel.view(-1, g)  # g divides g0 | stride | W
+            if bool((blocks == blocks[:, :1]).all()):
+                return g
+        return 1
 
     def turn(self, blocks: torch.Tensor, shifts_px: torch.Tensor) -> torch.Tensor:
         """Views ``(b, K, h w)`` turned by ``shifts_px (K,)`` pixels from the block rows
