@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import math
+import os
 
+import pytest
 import torch
 
 
@@ -47,3 +49,15 @@ def same(a, b) -> bool:
         both_nan = torch.isnan(a) & torch.isnan(b)
         return bool((both_nan | (a == b)).all())
     return torch.equal(a, b)
+
+
+def require_c_kernel() -> None:
+    """Skip the test when this machine cannot build the vision C kernel; fail instead under CI=true."""
+    from neuroant.vision.kernel import KernelUnavailableError, load_kernel
+
+    try:
+        load_kernel()
+    except KernelUnavailableError as err:
+        if os.environ.get("CI") == "true":
+            pytest.fail(f"CI=true but the C kernel is unavailable: {err}")
+        pytest.skip(f"no C kernel on this machine: {err}")

@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import math
-import os
 from types import SimpleNamespace
 
 import pytest
 import torch
-from helpers import rel_l1
+from helpers import rel_l1, require_c_kernel
 
 from neuroant.vision import Eye, VisionInputError
 from neuroant.vision.kernel import KernelUnavailableError, load_kernel
@@ -22,12 +21,7 @@ MAX_DIFFERING_PIXELS = 1e-4
 @pytest.fixture(scope="module")
 def eyes(paper_world) -> tuple[Eye, Eye]:
     """(C, torch) eyes; skips outside CI when this machine cannot build the kernel."""
-    try:
-        load_kernel()
-    except KernelUnavailableError as err:
-        if os.environ.get("CI") == "true":
-            pytest.fail(f"CI=true but the C kernel is unavailable: {err}")
-        pytest.skip(f"no C kernel on this machine: {err}")
+    require_c_kernel()
     return Eye(paper_world, backend="c"), Eye(paper_world, backend="torch")
 
 

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import math
-import os
 import threading
 
 import pytest
 import torch
+from helpers import require_c_kernel
 
 import neuroant.vision.eye as eye_module
 from neuroant.vision import (
@@ -19,8 +19,6 @@ from neuroant.vision import (
     zernike_moments,
 )
 from neuroant.vision.kernel import (
-    KernelUnavailableError,
-    load_kernel,
     torch_serial,
     vision_threads,
 )
@@ -29,12 +27,7 @@ from neuroant.world import World
 
 @pytest.fixture(scope="module")
 def c_eye(paper_world) -> Eye:
-    try:
-        load_kernel()
-    except KernelUnavailableError as err:
-        if os.environ.get("CI") == "true":
-            pytest.fail(f"CI=true but the C kernel is unavailable: {err}")
-        pytest.skip(f"no C kernel on this machine: {err}")
+    require_c_kernel()
     return Eye(paper_world, backend="c")
 
 
