@@ -224,3 +224,27 @@ def test_a_rotated_world_shows_the_turned_view(eye):
     pan = LowResPanorama(eye.panorama_spec)
     exact = rot.rotated(0.0)
     torch.testing.assert_close(exact.scan(pan, turned, torch.tensor([90])), eye.scan(pan, xy, torch.tensor([0])))
+
+
+def test_one_grid_holds_the_amplitudes_and_the_compass_views(eye):
+    """The homing test's grid renders each node once for both readers: its amplitude columns are an
+    amplitude grid's bit for bit, its block columns the block rows of the same (allocentric) render,
+    and a grid lookup between nodes is the bilinear mix of the nodes."""
+    from neuroant.vision import AmplitudeGrid
+    from neuroant.vision.panorama import compass_grid
+
+    pan = LowResPanorama(eye.panorama_spec, 36, 10, "area")
+    g = pan.block(scan_shifts(pan, 15.0))
+    vision = eye._vision
+    joint = compass_grid(vision, pan, g, 0.1, 64)
+    gen = torch.Generator().manual_seed(3)
+    xy = (torch.rand(70, 2, generator=gen, dtype=torch.float64) - 0.5) * 3
+    K = vision.n_coefficients
+    assert torch.equal(joint(xy, features=slice(0, K)), AmplitudeGrid(vision, spacing_m=0.1)(xy))
+    nodes = torch.tensor([[0.3, -0.5], [1.0, 0.2]], dtype=torch.float64)  # on grid nodes
+    blocks = pan.block_rows(vision, nodes, None, g).flatten(1)
+    assert torch.equal(joint(nodes, features=slice(K, None)), blocks)
+    gridded = WorldView(eye.world, 0.01, 0.1)
+    before = gridded.amplitudes(xy)
+    gridded.scan(pan, xy, scan_shifts(pan, 15.0))
+    assert torch.equal(gridded.amplitudes(xy), before)  # now read from the compass's grid

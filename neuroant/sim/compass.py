@@ -51,10 +51,18 @@ def rotational_compass(nest: NestMemory, eye, xy_m: torch.Tensor, agent: torch.T
                        ) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
     """theta_V ``(n,)`` (the most familiar scanned heading) and ``aimless (n,)`` (every heading
     equally familiar: nothing learned, or no object in view) for walkers at ``xy_m (n, 2)`` of
-    the memory's agents ``agent (n,)``. ``eye.scan(panorama, xy, shifts)`` renders the views."""
+    the memory's agents ``agent (n,)`` (agent-major runs). ``eye.scan_blocks(panorama, xy, shifts)``
+    renders one view per walker; each agent's walkers are turned to every heading and compared
+    with its memory in turn, so the ``(n, K, P)`` turned views never exist at once (they stay in cache)."""
     shifts = scan_shifts(nest.panorama, senses.scan_deg)
-    views = eye.scan(nest.panorama, xy_m.detach(), shifts)  # one render per walker, every heading
-    novelty = nest.novelty(views, agent, normalised=senses.scan_signal == "normalised")
+    blocks = eye.scan_blocks(nest.panorama, xy_m.detach(), shifts)  # one render per walker
+    novelty = torch.empty(xy_m.shape[0], shifts.shape[0], dtype=torch.float64)
+    _, counts = torch.unique_consecutive(agent, return_counts=True)
+    lo = 0
+    for n in counts.tolist():
+        sl, lo = slice(lo, lo + n), lo + n
+        views = nest.panorama.turn(blocks[sl], shifts)
+        novelty[sl] = nest.novelty(views, agent[sl], normalised=senses.scan_signal == "normalised")
     best = novelty.argmin(dim=1)  # the first on ties
     theta = shifts[best].to(torch.float64) * math.radians(nest.panorama.spec.deg_per_px)
     aimless = novelty.amax(1) == novelty.amin(1)

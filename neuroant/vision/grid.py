@@ -92,8 +92,9 @@ class AmplitudeGrid:
         self._slots.clear()
         self._values = self._values[:0]
 
-    def __call__(self, xy: torch.Tensor) -> torch.Tensor:
-        """Interpolated amplitudes (B, K) float32 at xy ``(B, 2)`` m; differentiable in xy."""
+    def __call__(self, xy: torch.Tensor, features: slice | None = None) -> torch.Tensor:
+        """Interpolated amplitudes (B, K) float32 at xy ``(B, 2)`` m; differentiable in xy.
+        ``features``: only these columns of the tabulated features (gathered alone)."""
         check_positions(xy)
         u = xy / self.spacing_m
         base = torch.floor(u.detach())
@@ -119,8 +120,10 @@ class AmplitudeGrid:
         slot = slot_of_key[inverse].view(-1, 4)
         # one flat row index per corner: index_select on rows is far faster than 3-d indexing
         row = (slot * k + local[..., 0]) * k + local[..., 1]
-        n_coef = self._values.shape[-1]
-        vals = self._values.view(-1, n_coef).index_select(0, row.view(-1)).view(-1, 4, n_coef)
+        table = self._values.view(-1, self._values.shape[-1])
+        if features is not None:
+            table = table[:, features]
+        vals = table.index_select(0, row.view(-1)).view(-1, 4, table.shape[1])
         fx, fy = frac[:, 0:1], frac[:, 1:2]
         out = vals[:, 0] * ((1 - fx) * (1 - fy))
         out = out.addcmul(vals[:, 1], fx * (1 - fy))

@@ -135,14 +135,13 @@ class LowResPanorama:
             self._turn_cache[key] = (taps.tolist(), kg[taps].tolist(), index)
         return self._turn_cache[key]
 
-    @staticmethod
-    def _resize_rows(ry: torch.Tensor, image: torch.Tensor) -> torch.Tensor:
-        """``ry @ image`` for 0/1 ``image (b, H', W)`` float64: each output sums a few float32
-        weights, exactly in float64, so a view's result does not depend on its batch; float32 out."""
-        return torch.matmul(ry, image).to(torch.float32)
-
-    def _blocks(self, rows: torch.Tensor, g: int) -> torch.Tensor:
-        return rows.view(rows.shape[0], self.height, -1, g).sum(-1)
+    def _resize_blocks(self, ry: torch.Tensor, image: torch.Tensor, g: int) -> torch.Tensor:
+        """``ry @ image`` summed over column blocks of ``g``, for 0/1 ``image (b, H', W)`` float64:
+        ``(b, h, W / g)``. The blocks are summed first (whole numbers), then resized: ``g`` times
+        fewer products, and each output a few float32 weights times small whole numbers, exact in
+        float64 and rounded to float32 once, so a view's result does not depend on its batch."""
+        b, rows, W = image.shape
+        return torch.matmul(ry, image.view(b, rows, W // g, g).sum(-1))
 
     def scan(self, sky: torch.Tensor, shifts_px: torch.Tensor) -> torch.Tensor:
         """Views ``(B, K, h w)`` float32 at headings turned by ``shifts_px (K,)`` whole pixels (CCW)
@@ -159,7 +158,7 @@ class LowResPanorama:
         out = torch.empty(sky.shape[0], shifts_px.shape[0], self.n_pixels, dtype=torch.float32)
         for lo in range(0, sky.shape[0], _CHUNK):  # chunks stay in cache
             ground = (~sky[lo : lo + _CHUNK]).view(torch.uint8).to(torch.float64)
-            out[lo : lo + _CHUNK] = self.turn(self._blocks(self._resize_rows(self._ry64, ground), g), shifts_px)
+            out[lo : lo + _CHUNK] = self.turn(self._resize_blocks(self._ry64, ground, g).to(torch.float32), shifts_px)
         return out
 
     def block_rows(self, eye, xy_m: torch.Tensor, heading_rad: torch.Tensor, g: int) -> torch.Tensor:
@@ -174,40 +173,65 @@ class LowResPanorama:
         """
         if eye.spec != self.spec:
             raise VisionInputError(f"the eye's panorama {eye.spec} is not this one's {self.spec}")
-        n_sky = self.spec.n_sky_rows
-        ground = self._ry64[:, n_sky:].sum(1, keepdim=True).float()  # below the horizon: ground in every view
         out = torch.empty(xy_m.shape[0], self.height, self.spec.n_cols // g, dtype=torch.float32)
         every = torch.arange(xy_m.shape[0])
 
         def put(views, cov) -> None:  # may run on the renderer's threads: disjoint rows of out
-            covered = (cov.counts.transpose(1, 2) > 0).view(torch.uint8).to(torch.float64)  # (b, rows, W)
-            ry, idx = self._ry64[:, cov.row0 : n_sky], every[views]
-            for lo in range(0, idx.shape[0], _CHUNK):
-                out[idx[lo : lo + _CHUNK]] = self._blocks(ground + self._resize_rows(ry, covered[lo : lo + _CHUNK]), g)
+            out[every[views]] = self._coverage_block_rows(cov, g)
 
         eye._each_coverage(xy_m, heading_rad, put)
         return out
+
+    def _coverage_block_rows(self, cov, g: int) -> torch.Tensor:
+        """``(b, h, W / g)`` float32 block rows of one part of the renderer's coverage (:meth:`block_rows`)."""
+        n_sky = self.spec.n_sky_rows
+        ground = g * self._ry64[:, n_sky:].sum(1, keepdim=True)  # below the horizon: ground in every view
+        covered = (cov.counts.transpose(1, 2) > 0).view(torch.uint8).to(torch.float64)  # (b, rows, W)
+        ry = self._ry64[:, cov.row0 : n_sky]
+        parts = [(ground + self._resize_blocks(ry, covered[lo : lo + _CHUNK], g)).to(torch.float32)
+                 for lo in range(0, covered.shape[0], _CHUNK)]  # fmt: skip
+        return parts[0] if len(parts) == 1 else torch.cat(parts)
 
     def views(self, sky: torch.Tensor) -> torch.Tensor:
         """``(B, h w)`` the coarse views of ``sky (B, H, W)`` as they are (no turn)."""
         return self.scan(sky, torch.zeros(1, dtype=torch.long))[:, 0]
 
 
-class _BlockRowsEye:
-    """What :class:`~neuroant.vision.AmplitudeGrid` tabulates for the compass: flattened block rows
-    at heading 0 (the grid's ``amplitudes`` are any per-position features)."""
+class _CompassEye:
+    """What :class:`~neuroant.vision.AmplitudeGrid` tabulates for the homing test: per position, the
+    eye's 81 Zernike amplitudes (:meth:`~neuroant.vision.Eye.amplitudes`) then the flattened block
+    rows at heading 0 (the grid's ``amplitudes`` are any per-position features), both from one
+    render: the mushroom body's view and the compass's scan read the same tiles.
+
+    The render is the allocentric one the amplitudes use (column ``c`` at azimuth ``-180 + c``
+    deg): the heading-0 view's pixel grid, its azimuths not rounded through ``+-pi`` as a turned
+    view's are, so a pixel edge may fall one float32 rounding apart from :meth:`LowResPanorama.block_rows`'s."""
 
     def __init__(self, eye, panorama: LowResPanorama, g: int):
+        if eye.spec != panorama.spec:
+            raise VisionInputError(f"the eye's panorama {eye.spec} is not this one's {panorama.spec}")
         self.eye, self.panorama, self.g = eye, panorama, g
-        self.n_coefficients = panorama.height * panorama.spec.n_cols // g
+        self.n_zernike = eye.n_coefficients
+        self.n_coefficients = self.n_zernike + panorama.height * panorama.spec.n_cols // g
 
     def amplitudes(self, xy: torch.Tensor) -> torch.Tensor:
-        heading = torch.zeros(xy.shape[0], dtype=torch.float64)
-        return self.panorama.block_rows(self.eye, xy, heading, self.g).reshape(xy.shape[0], -1)
+        from neuroant.vision.zernike import encode_coverage
+
+        out = torch.empty(xy.shape[0], self.n_coefficients, dtype=torch.float32)
+        every, K = torch.arange(xy.shape[0]), self.n_zernike
+
+        def put(views, cov) -> None:  # may run on the renderer's threads: disjoint rows of out
+            rows = every[views]
+            out[rows, :K] = encode_coverage(cov, self.eye.spec, self.eye.n_max).abs()
+            out[rows, K:] = self.panorama._coverage_block_rows(cov, self.g).flatten(1)
+
+        self.eye._each_coverage(xy, None, put)
+        return out
 
 
-def block_rows_grid(eye, panorama: LowResPanorama, g: int, spacing_m: float, max_tiles: int):
-    """A lazily filled, bilinearly interpolated grid of :meth:`LowResPanorama.block_rows` at heading 0."""
+def compass_grid(eye, panorama: LowResPanorama, g: int, spacing_m: float, max_tiles: int):
+    """A lazily filled, bilinearly interpolated grid of :class:`_CompassEye`'s features: columns
+    ``[:81]`` the Zernike amplitudes, ``[81:]`` :meth:`LowResPanorama.block_rows` at heading 0."""
     from neuroant.vision.grid import AmplitudeGrid
 
-    return AmplitudeGrid(_BlockRowsEye(eye, panorama, g), spacing_m=spacing_m, max_tiles=max_tiles)
+    return AmplitudeGrid(_CompassEye(eye, panorama, g), spacing_m=spacing_m, max_tiles=max_tiles)

@@ -15,7 +15,7 @@ import torch
 
 from neuroant.vision.eye import Eye as _VisionEye
 from neuroant.vision.grid import AmplitudeGrid
-from neuroant.vision.panorama import block_rows_grid
+from neuroant.vision.panorama import compass_grid
 from neuroant.world import World
 
 
@@ -50,6 +50,7 @@ class WorldView:
         self.n_views = 0  # views requested so far (for benchmarks)
         self._max_tiles = max_tiles
         self._view_grids: dict = {}  # the compass's coarse-view grids (see scan)
+        self._amplitude_grid = None  # once the compass scans: its grid, whose tiles hold the amplitudes too
 
     def rotated(self, rotation_rad: float) -> "WorldView":
         """The same eye in the world rotated about the nest by ``rotation_rad`` (shares the cache)."""
@@ -79,22 +80,28 @@ class WorldView:
 
     def scan(self, panorama, xy_m: torch.Tensor, shifts_px: torch.Tensor) -> torch.Tensor:
         """Coarse views ``(B, K, P)`` of :class:`~neuroant.vision.panorama.LowResPanorama`
-        ``panorama`` at ``xy_m (B, 2)``, turned by ``shifts_px (K,)`` pixels from heading 0;
-        rendered, or with a grid spacing interpolated on a grid of their block rows (cached per
-        panorama and block width)."""
+        ``panorama`` at ``xy_m (B, 2)``, turned by ``shifts_px (K,)`` pixels from heading 0:
+        ``panorama.turn`` of :meth:`scan_blocks`."""
+        return panorama.turn(self.scan_blocks(panorama, xy_m, shifts_px), shifts_px)
+
+    def scan_blocks(self, panorama, xy_m: torch.Tensor, shifts_px: torch.Tensor) -> torch.Tensor:
+        """The block rows ``(B, h, W / g)`` at heading 0 that ``panorama.turn`` turns by
+        ``shifts_px``; rendered, or with a grid spacing interpolated on a grid of them (cached per
+        panorama and block width; the first such grid also holds :meth:`amplitudes`)."""
         xy = xy_m.reshape(-1, 2).to(torch.float64)
         xy, heading = self._unrotate(xy), torch.full((xy.shape[0],), -self.rotation_rad, dtype=torch.float64)
         g = panorama.block(shifts_px)
         self.n_views += xy.shape[0]
         if self.grid_spacing_m <= 0:
-            return panorama.turn(panorama.block_rows(self._vision, xy, heading, g), shifts_px)
+            return panorama.block_rows(self._vision, xy, heading, g)
         if self.rotation_rad != 0.0:  # the grid holds heading-0 views of the unrotated world
             raise ValueError("a rotated WorldView with a grid cannot scan coarse views; use grid_spacing_m=0")
         key = (panorama.width, panorama.height, panorama.interpolation, g)
         if key not in self._view_grids:
-            self._view_grids[key] = block_rows_grid(self._vision, panorama, g, self.grid_spacing_m, self._max_tiles)
-        blocks = self._view_grids[key](xy).view(xy.shape[0], panorama.height, -1)
-        return panorama.turn(blocks, shifts_px)
+            self._view_grids[key] = compass_grid(self._vision, panorama, g, self.grid_spacing_m, self._max_tiles)
+        grid = self._view_grids[key]
+        self._amplitude_grid = self._amplitude_grid or grid  # the first compass grid serves amplitudes too
+        return grid(xy, features=slice(grid.eye.n_zernike, None)).view(xy.shape[0], panorama.height, -1)
 
     def amplitudes(self, xy_m: torch.Tensor) -> torch.Tensor:
         """``(..., 81)`` float32 Zernike amplitudes at ``xy_m (..., 2)`` (the renderer's precision).
@@ -108,7 +115,9 @@ class WorldView:
             return torch.zeros(*shape, 81, dtype=torch.float32)
         flat = self._unrotate(flat)
         self.n_views += flat.shape[0]
-        if self._grid is not None:
+        if self._amplitude_grid is not None:  # one render fills the amplitudes and the compass's views
+            amp = self._amplitude_grid(flat, features=slice(0, self._vision.n_coefficients))
+        elif self._grid is not None:
             amp = self._grid(flat)
         else:
             amp = self._vision.amplitudes(flat)
