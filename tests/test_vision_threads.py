@@ -44,7 +44,14 @@ def torch_threads():
     torch.set_num_threads(before)
 
 
-def test_one_and_two_threads_give_the_same_bits(c_eye, monkeypatch, torch_threads):
+@pytest.fixture(scope="module")
+def torch_eye(paper_world) -> Eye:
+    return Eye(paper_world, backend="torch")
+
+
+@pytest.mark.parametrize("backend", ["c", "torch"])
+def test_one_and_two_threads_give_the_same_bits(c_eye, torch_eye, backend, monkeypatch, torch_threads):
+    c_eye = c_eye if backend == "c" else torch_eye
     # 150 views: several tasks per thread, several row buckets per task.
     xy, heading = _positions(150, 0)
     out = {}
@@ -58,7 +65,10 @@ def test_one_and_two_threads_give_the_same_bits(c_eye, monkeypatch, torch_thread
         assert all(torch.equal(a, b) for a, b in zip(out[1], out[key])), key
 
 
-def test_a_call_runs_torch_at_one_thread_and_restores_it(c_eye, monkeypatch, torch_threads):
+@pytest.mark.parametrize("backend", ["c", "torch"])
+def test_a_call_runs_torch_at_one_thread_and_restores_it(c_eye, torch_eye, backend, monkeypatch, torch_threads):
+    """Both renderers own their threads: torch at one intra-op thread inside, on the vision threads."""
+    c_eye = c_eye if backend == "c" else torch_eye
     torch.set_num_threads(2)
     seen = []
     real = eye_module.encode_coverage

@@ -10,12 +10,12 @@ Threads: with the C kernel the vision layer owns its parallelism (see :mod:`neur
 each call renders *and* encodes on :func:`~neuroant.vision.kernel.vision_threads` threads with
 torch at one intra-op thread for the call's duration, so the result is bit for bit the same for
 every thread count and batch, and torch's pool never nests inside the renderer's. The torch
-backend is torch alone (its intra-op threads).
+backend runs the same way: its chunks on the vision threads, each at one torch thread.
 """
 
 from __future__ import annotations
 
-import contextlib
+import functools
 import logging
 import math
 import threading
@@ -33,12 +33,13 @@ from neuroant.vision.geometry import (
 )
 from neuroant.vision.kernel import (
     RasterKernel,
+    run_tasks,
     load_kernel,
     resolve_backend,
     torch_serial,
     vision_threads,
 )
-from neuroant.vision.render import Stages, coverage_chunks, prepare_vertices, sky_mask
+from neuroant.vision.render import Stages, chunk_coverage, chunk_slices, prepare_vertices, sky_mask
 from neuroant.vision.zernike import check_n_max, encode_coverage, zernike_orders
 
 LOG = logging.getLogger(__name__)
@@ -143,8 +144,8 @@ class Eye:
             return self._turn(z, heading_rad)
 
     def _serial(self):
-        """Torch at one thread with the C backend (the vision layer's threads), else unchanged."""
-        return torch_serial() if self._raster is not None else contextlib.nullcontext()
+        """Torch at one thread (the vision layer's threads own the parallelism, either backend)."""
+        return torch_serial()
 
     def _turn(self, z: torch.Tensor, heading_rad: torch.Tensor) -> torch.Tensor:
         """Allocentric moments z turned to the headings: ``z exp(-i m heading)``."""
@@ -157,13 +158,21 @@ class Eye:
 
     def _each_coverage(self, xy: torch.Tensor, heading_rad: torch.Tensor | None, consume) -> None:
         """``consume(views, Coverage)`` for every part of the batch (C: in the kernel's workers)."""
-        if self._raster is None:  # torch alone: its own intra-op threads
-            for views, cov in coverage_chunks(self._verts, xy, heading_rad, self.spec, self._stages):
-                consume(views, cov)
-            return
         n_threads = vision_threads()
         with torch_serial():
-            self._raster.run(xy, heading_rad, consume, n_threads)
+            if self._raster is not None:
+                self._raster.run(xy, heading_rad, consume, n_threads)
+                return
+            # The torch renderer as the kernel: torch at one intra-op thread, its chunks shared by the
+            # vision threads. Its small ops on torch's own pool stalled whenever a core was busy
+            # (measured: 53-123 views/s on 2 threads against ~1,400 on one).
+            xy32 = xy.detach().to(torch.float32)
+            h32 = None if heading_rad is None else heading_rad.detach().to(torch.float32)
+
+            def task(views: slice) -> None:
+                consume(views, chunk_coverage(self._verts, xy32, h32, views, self.spec, self._stages))
+
+            run_tasks((functools.partial(task, v) for v in chunk_slices(self._verts, xy.shape[0], self.spec)), n_threads)
 
     def _need_full_turn(self) -> None:
         if self.spec.az_fov_deg != 360.0:

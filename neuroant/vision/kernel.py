@@ -223,7 +223,7 @@ def _shared_pool(n_workers: int) -> ThreadPoolExecutor:
         return _POOL[2]
 
 
-def _run_tasks(tasks: Iterator[Callable[[], None]], n_threads: int) -> None:
+def run_tasks(tasks: Iterator[Callable[[], None]], n_threads: int) -> None:
     """Run the tasks on ``n_threads`` threads: the caller and ``n_threads - 1`` pool workers, each
     taking the next task when done with one (a thread slowed by another process takes fewer)."""
     if n_threads == 1:
@@ -355,7 +355,7 @@ class RasterKernel:
             n_tasks = max(n_tasks, min(b, _TASKS_PER_THREAD * n_threads))
         bounds = [b * i // n_tasks for i in range(n_tasks + 1)]
         tasks = iter([functools.partial(self._task, xy, heading_rad, lo, hi, consume) for lo, hi in itertools.pairwise(bounds)])
-        _run_tasks(tasks, min(n_threads, n_tasks))
+        run_tasks(tasks, min(n_threads, n_tasks))
 
     def _task(self, xy, heading_rad, lo: int, hi: int, consume: Callable) -> None:
         """Views [lo, hi): counts into this thread's scratch, then consume them by row bucket."""

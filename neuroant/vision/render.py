@@ -146,16 +146,28 @@ def coverage_chunks(
     xy = xy.detach().to(torch.float32)
     if heading_rad is not None:
         heading_rad = heading_rad.detach().to(torch.float32)
-    b, n_tri = xy.shape[0], verts.x.shape[1]
-    n_sky = spec.n_sky_rows
+    for views in chunk_slices(verts, xy.shape[0], spec):
+        yield views, chunk_coverage(verts, xy, heading_rad, views, spec, stages)
+
+
+def chunk_slices(verts: Vertices, b: int, spec: PanoramaSpec) -> list[slice]:
+    """The views of a batch of ``b`` in the chunks :func:`coverage_chunks` renders one at a time."""
+    n_tri, n_sky = verts.x.shape[1], spec.n_sky_rows
     if n_tri == 0 or n_sky == 0 or b == 0:
-        yield slice(0, b), Coverage(torch.zeros(b, spec.n_cols, 0), n_sky)
-        return
+        return [slice(0, b)]
     # Chunks keep float32 pixel indices exact (< 2**24, see _run_index).
     chunk = max(1, min(_CHUNK_VIEW_TRIS // n_tri, _MAX_CHUNK_PIXELS // (spec.n_cols * (n_sky + 1))))
-    for s in range(0, b, chunk):
-        h = None if heading_rad is None else heading_rad[s : s + chunk]
-        yield slice(s, s + chunk), _chunk_coverage(verts, xy[s : s + chunk], h, spec, stages)
+    return [slice(s, s + chunk) for s in range(0, b, chunk)]
+
+
+def chunk_coverage(verts: Vertices, xy: torch.Tensor, heading_rad: torch.Tensor | None, views: slice,
+                   spec: PanoramaSpec, stages: Stages) -> Coverage:  # fmt: skip
+    """The coverage of the chunk ``views`` of a batch (float32 ``xy (B, 2)``, ``heading_rad (B,)`` or None)."""
+    b, n_sky = views.stop - views.start, spec.n_sky_rows
+    if verts.x.shape[1] == 0 or n_sky == 0 or b <= 0:
+        return Coverage(torch.zeros(max(b, 0), spec.n_cols, 0), n_sky)
+    h = None if heading_rad is None else heading_rad[views]
+    return _chunk_coverage(verts, xy[views], h, spec, stages)
 
 
 def sky_mask(cov: Coverage, spec: PanoramaSpec) -> torch.Tensor:
