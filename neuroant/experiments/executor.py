@@ -33,8 +33,11 @@ from typing import Any
 
 from neuroant.errors import NeuroantError
 
-__all__ = ["ClusterUnavailable", "Outcome", "WorkersError", "add_workers_option", "call", "check_workers", "make_executor",
-           "single_thread", "slots", "usable_cores"]
+__all__ = ["ClusterUnavailable", "Outcome", "WorkersError", "add_scheduler_option", "add_workers_option", "call",
+           "check_scheduler", "check_workers", "make_executor", "single_thread", "slots", "usable_cores"]
+
+#: The address schemes of a Dask scheduler that ``--scheduler`` accepts.
+SCHEMES = ("tcp://", "tls://", "ucx://", "inproc://")
 
 #: The variables that size the BLAS/OpenMP thread pools of a worker (read when a library loads).
 THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
@@ -71,6 +74,29 @@ def add_workers_option(parser, what: str) -> None:
                         help=f"worker processes for {what}, one torch thread each; 1 runs everything in this "
                              f"process; the results are the same for any N (default: the usable cores, "
                              f"{usable_cores()} here)")
+
+
+def add_scheduler_option(parser, what: str) -> None:
+    """``--scheduler tcp://HOST:8786``: ``what`` on a Dask distributed cluster instead of local workers."""
+    parser.add_argument("--scheduler", default=None, metavar="tcp://HOST:8786",
+                        help=f"run {what} on a Dask distributed cluster (pip install neuroant[cluster]; --workers "
+                             "is then unused); the output folder and the input files must be visible to its workers")
+
+
+def check_scheduler(scheduler: Any) -> Any:
+    """``scheduler`` if it is None, a Dask ``Client`` or cluster, or an address (``tcp://HOST:8786``)
+    with ``dask.distributed`` installed; else :class:`WorkersError` (a bad address) or
+    :class:`ClusterUnavailable` (no Dask). Whether the scheduler answers is known when it is used."""
+    if scheduler is None:
+        return None
+    if isinstance(scheduler, str):
+        if not scheduler.startswith(SCHEMES):
+            raise WorkersError(f"--scheduler {scheduler!r}: expected a Dask scheduler address such as tcp://HOST:8786")
+    elif not (hasattr(scheduler, "scheduler_address") or hasattr(scheduler, "get_executor")):
+        raise WorkersError(f"--scheduler: expected an address, a dask.distributed Client or a cluster, "
+                           f"got {type(scheduler).__name__}")
+    _import_client()
+    return scheduler
 
 
 def single_thread() -> None:
@@ -154,15 +180,20 @@ class DaskPool(Executor):
         self.shutdown(wait=False, cancel_futures=True)
 
 
-def _dask_client(scheduler):
+def _import_client():
     try:
         from dask.distributed import Client
     except ImportError as e:
         raise ClusterUnavailable("--scheduler needs Dask's distributed scheduler: pip install neuroant[cluster] "
                                  "(or pip install 'dask[distributed]')") from e
+    return Client
+
+
+def _dask_client(scheduler):
+    Client = _import_client()
     if isinstance(scheduler, Client):
         return scheduler, False
-    if isinstance(scheduler, str) and not scheduler.startswith(("tcp://", "tls://", "ucx://", "inproc://")):
+    if isinstance(scheduler, str) and not scheduler.startswith(SCHEMES):
         raise WorkersError(f"--scheduler {scheduler!r}: expected a Dask scheduler address such as tcp://HOST:8786")
     try:
         return Client(scheduler, timeout="30s"), True

@@ -7,7 +7,8 @@ run's settings (seeded) and of the stages it needs, read back from their files.
 
 With workers, a stage's ``task`` (picklable: a top-level function's partial or a frozen
 dataclass) runs in a worker through :func:`execute`: the worker rebuilds what it needs from the
-task's plain settings, reads the stages it needs (their files checked against the hashes the
+task's plain settings (once per process: :func:`worker_state`; :class:`WorkerRunner` stands in for the
+runner), reads the stages it needs (their files checked against the hashes the
 parent recorded, loaded with ``weights_only=True``), computes the payload, checks it is plain
 data and returns the bytes of its stage file (``torch.save``, exactly what a serial run writes).
 The parent writes them atomically and records their SHA-256 in ``state.json``; no worker writes
@@ -23,7 +24,8 @@ A Ctrl-C saves what has finished, stops the workers, and becomes :class:`~.outpu
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+import json
+from collections.abc import Callable, Hashable, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, wait
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,8 +35,8 @@ from neuroant.errors import NeuroantError
 from neuroant.experiments.executor import Outcome, call, make_executor, slots
 from neuroant.experiments.runner import StageError, load_stage, stage_bytes
 
-__all__ = ["Job", "Stage", "StageFailed", "StageReader", "as_stage", "execute", "ordered", "run_jobs",
-           "run_parallel"]
+__all__ = ["Job", "Stage", "StageFailed", "StageReader", "WorkerRunner", "as_stage", "execute", "ordered",
+           "run_jobs", "run_parallel", "worker_state"]
 
 
 class StageFailed(NeuroantError, RuntimeError):
@@ -125,6 +127,39 @@ class StageReader:
 
     def load(self, name: str) -> Any:
         return load_stage(self.dir, self.entries, name, f"{self.dir.parent / 'state.json'}")
+
+
+class WorkerRunner:
+    """What a stage function uses of the runner, in a worker: the process's worlds and eyes
+    (``resources``, a :class:`~.runner.WorldsAndEyes`) and the stages the task needs (``reader``,
+    read-only); no progress bars (the parent counts stages)."""
+
+    progress = False
+
+    def __init__(self, resources, reader: StageReader):
+        self.resources, self.reader = resources, reader
+
+    def has(self, name: str) -> bool:
+        return self.reader.has(name)
+
+    def load(self, name: str) -> Any:
+        return self.reader.load(name)
+
+    def __getattr__(self, name: str) -> Any:  # world_name, world, world_for, eye
+        return getattr(self.resources, name)
+
+
+#: Per worker process: what :func:`worker_state` built for the run it serves (one run at a time).
+_WORKER_STATE: dict[Hashable, Any] = {}
+
+
+def worker_state(key: Hashable, inputs: str, build: Callable[[dict], Any]) -> Any:
+    """``build(json.loads(inputs))``, made once per worker process for the run ``key`` names (its
+    worlds and eyes are then built once per process, as in a serial run); an earlier run's is dropped."""
+    if key not in _WORKER_STATE:
+        _WORKER_STATE.clear()
+        _WORKER_STATE[key] = build(json.loads(inputs))
+    return _WORKER_STATE[key]
 
 
 def execute(name: str, task: Callable[[StageReader], Any], stage_dir: str,

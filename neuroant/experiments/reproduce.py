@@ -41,7 +41,7 @@ from neuroant.experiments.config import (
 )
 from neuroant.experiments.executor import check_workers
 from neuroant.experiments.outputs import check_out_dir
-from neuroant.experiments.parallel import Stage
+from neuroant.experiments.parallel import Stage, WorkerRunner, worker_state
 from neuroant.experiments.runner import Runner, WorldsAndEyes, world_identity
 from neuroant.sim.homing import homing_test
 from neuroant.sim.records import WalkRecord
@@ -283,30 +283,6 @@ def worker_inputs(setup: Setup) -> str:
                        "presets": [[n, p.model.to_dict(), p.experiment.to_dict()] for n, p in setup.presets.items()]})
 
 
-class _WorkerRunner:
-    """What a stage function uses of the runner, in a worker: the process's worlds and eyes, and
-    the stages the task needs (read-only); no progress bars (the parent counts stages)."""
-
-    progress = False
-
-    def __init__(self, resources: WorldsAndEyes, reader):
-        self.resources, self.reader = resources, reader
-
-    def has(self, name: str) -> bool:
-        return self.reader.has(name)
-
-    def load(self, name: str) -> Any:
-        return self.reader.load(name)
-
-    def __getattr__(self, name: str) -> Any:  # world_name, world, world_for, eye
-        return getattr(self.resources, name)
-
-
-#: Per worker process: the presets and the world/eye cache of each run it has served (an eye's
-#: amplitude grid is then built once per process, as in a serial run).
-_WORKER_CACHE: dict[str, tuple[dict[str, Preset], WorldsAndEyes]] = {}
-
-
 @dataclass(frozen=True)
 class StageTask:
     """One stage of a run for a worker (picklable): the run's inputs (:func:`worker_inputs`), the
@@ -317,16 +293,16 @@ class StageTask:
     preset: str
 
     def __call__(self, reader) -> dict:
-        if self.inputs not in _WORKER_CACHE:
-            d = json.loads(self.inputs)
-            presets = {n: Preset(n, ModelConfig.from_dict(m), ExperimentConfig.from_dict(e)) for n, m, e in d["presets"]}
-            _WORKER_CACHE.clear()  # one run at a time: drop an earlier run's worlds and eyes
-            _WORKER_CACHE[self.inputs] = presets, WorldsAndEyes(d["world_spec"])
-        presets, resources = _WORKER_CACHE[self.inputs]
-        d = json.loads(self.inputs)
+        d, presets, resources = worker_state(self.inputs, self.inputs, _worker_build)
         setup = Setup(Path(d["out_dir"]), d["n_agents"], d["seed"], d["quick"], d["world_spec"], presets,
-                      _WorkerRunner(resources, reader))
+                      WorkerRunner(resources, reader))
         return STAGE_FUNCS[self.kind](setup, presets[self.preset])
+
+
+def _worker_build(d: dict) -> tuple[dict, dict[str, Preset], WorldsAndEyes]:
+    """A worker's state for one run (:func:`~.parallel.worker_state`): the inputs, presets, worlds and eyes."""
+    presets = {n: Preset(n, ModelConfig.from_dict(m), ExperimentConfig.from_dict(e)) for n, m, e in d["presets"]}
+    return d, presets, WorldsAndEyes(d["world_spec"])
 
 
 # --------------------------------------------------------------------------------------------

@@ -53,7 +53,9 @@ from neuroant.config import ConfigError
 from neuroant.errors import NeuroantError
 from neuroant.experiments.config import PRESETS
 from neuroant.experiments.executor import (
+    add_scheduler_option,
     add_workers_option,
+    check_scheduler,
     check_workers,
     make_executor,
 )
@@ -297,7 +299,7 @@ def sweep(spec_path: str | Path, out_dir: str | Path, workers: int | None = None
 
     Raises :class:`SweepFailed` (after writing the table of the runs that finished) if runs failed.
     """
-    workers = check_workers(workers)
+    workers, scheduler = check_workers(workers), check_scheduler(scheduler)
     spec = load_spec(spec_path)
     out = Path(out_dir).resolve()
     _prepare_out(out, spec, resume, overwrite)
@@ -374,9 +376,7 @@ def add_parser(subparsers, name: str = "sweep", help: str = "run a grid of repro
     p.add_argument("spec", help="the sweep spec (TOML)")
     p.add_argument("--out", required=True, help="output folder")
     add_workers_option(p, "runs (each run's stages run serially in its worker)")
-    p.add_argument("--scheduler", default=None, metavar="tcp://HOST:8786",
-                   help="run on a Dask distributed cluster (pip install neuroant[cluster]; --workers is then "
-                        "unused); DIR and the spec's files must be visible to its workers")
+    add_scheduler_option(p, "the runs")
     p.add_argument("--resume", action="store_true", help="skip the runs that finished, resume the others")
     p.add_argument("--overwrite", action="store_true", help="delete a previous sweep's outputs in --out first")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
