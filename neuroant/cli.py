@@ -25,7 +25,7 @@ import sys
 from pathlib import Path
 
 from neuroant.errors import NeuroantError
-from neuroant.experiments.executor import add_workers_option
+from neuroant.experiments.executor import add_scheduler_option, add_workers_option
 
 LOG = logging.getLogger("neuroant")
 #: Bounds of ``view --scale``: 20x gives a 7200 x 2100 image, already far beyond a screen.
@@ -131,6 +131,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         overwrite=args.overwrite,
         workers=args.workers,
+        scheduler=args.scheduler,
     )
     print(f"wrote {Path(args.out) / 'report.md'}")  # the one line a script needs, bars or not
     return 0
@@ -190,6 +191,7 @@ def _add_builtin_commands(sub, common) -> None:
     r.add_argument("--overwrite", action="store_true", help="delete the outputs of a previous run in --out and start afresh")
     r.add_argument("--no-progress", action="store_true", help="no progress bars (the final line still says where the report is)")
     add_workers_option(r, "independent stages")
+    add_scheduler_option(r, "the independent stages")
     r.set_defaults(func=_cmd_reproduce)
 
 

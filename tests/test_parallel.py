@@ -130,14 +130,20 @@ def _stripped(path):
     return {k: v for k, v in json.loads(path.read_text()).items() if k not in TIMING}
 
 
-def test_workers_give_the_same_files_as_one(tmp_path):
-    """``--workers 1`` and ``--workers 2``: the same stage files, tables and metrics, byte for byte
-    (apart from the timing fields); the rotation's control is the baseline's walks in both."""
-    args = ["reproduce", "--quick", "--agents", "2", "--preset", "baseline", "--preset", "panorama-rotation",
+#: The smallest reproduce run with a rotation (its control: the baseline's walks) and homing.
+TINY_RUN = ["reproduce", "--quick", "--agents", "2", "--preset", "baseline", "--preset", "panorama-rotation",
             "--world", "empty", "--no-progress"]
-    for w, out in (("1", "one"), ("2", "two")):
-        assert cli_main([*args, "--workers", w, "--out", str(tmp_path / out)]) == 0
-    one, two = tmp_path / "one", tmp_path / "two"
+
+
+@pytest.fixture(scope="module")
+def serial_run(tmp_path_factory):
+    """``TINY_RUN`` with ``--workers 1``: every stage in this process."""
+    out = tmp_path_factory.mktemp("serial") / "one"
+    assert cli_main([*TINY_RUN, "--workers", "1", "--out", str(out)]) == 0
+    return out
+
+
+def _assert_same_run(one, two):
     names = sorted(p.name for p in (one / "stages").glob("*.pt"))
     assert names == ["heatmaps-baseline.pt", "homing-baseline.pt", "walks-baseline.pt", "walks-panorama-rotation.pt"]
     for rel in [f"stages/{n}" for n in names] + ["walks.csv", "homing.csv"]:
@@ -145,3 +151,28 @@ def test_workers_give_the_same_files_as_one(tmp_path):
     assert _stripped(one / "metrics.json") == _stripped(two / "metrics.json")
     shas = [{n: e["sha256"] for n, e in json.loads((d / "state.json").read_text())["done"].items()} for d in (one, two)]
     assert shas[0] == shas[1]
+
+
+def test_workers_give_the_same_files_as_one(serial_run, tmp_path):
+    """``--workers 1`` and ``--workers 2``: the same stage files, tables and metrics, byte for byte
+    (apart from the timing fields); the rotation's control is the baseline's walks in both."""
+    assert cli_main([*TINY_RUN, "--workers", "2", "--out", str(tmp_path / "two")]) == 0
+    _assert_same_run(serial_run, tmp_path / "two")
+
+
+def test_a_dask_cluster_gives_the_same_files_as_one_worker(serial_run, tmp_path):
+    """``--scheduler tcp://...``: the stages on a 2-worker Dask LocalCluster, the files of the serial run."""
+    from dask.distributed import LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        assert cli_main([*TINY_RUN, "--scheduler", cluster.scheduler_address, "--out", str(tmp_path / "dask")]) == 0
+    _assert_same_run(serial_run, tmp_path / "dask")
+
+
+@pytest.mark.parametrize("command", ["reproduce"])
+def test_a_bad_scheduler_address_is_refused_before_any_work(tmp_path, capsys, command):
+    out = tmp_path / "o"
+    assert cli_main([command, "--quick", "--scheduler", "localhost:8786", "--out", str(out), "--no-progress"]) == 2
+    assert ("--scheduler 'localhost:8786': expected a Dask scheduler address such as tcp://HOST:8786"
+            in capsys.readouterr().err)
+    assert not out.exists()

@@ -39,7 +39,7 @@ from neuroant.experiments.config import (
     load_experiment,
     load_overlay,
 )
-from neuroant.experiments.executor import check_workers
+from neuroant.experiments.executor import check_scheduler, check_workers
 from neuroant.experiments.outputs import check_out_dir
 from neuroant.experiments.parallel import Stage, WorkerRunner, worker_state
 from neuroant.experiments.runner import Runner, WorldsAndEyes, world_identity
@@ -359,6 +359,7 @@ def reproduce(
     workers: int = 1,
     overrides: dict[str, Any] | None = None,
     figures: bool = True,
+    scheduler: Any = None,
 ) -> dict:
     """Run the experiments and write ``figures/``, ``metrics.json``, ``walks.csv``, ``homing.csv``, ``report.md``,
     ``trajectories.csv.gz`` (``.parquet`` with pyarrow) and ``agents/<preset>.safetensors`` (+ ``.json``).
@@ -375,6 +376,9 @@ def reproduce(
         workers: worker processes for independent stages (``--workers``); 1: every stage in this
             process, as before. The outputs are the same for any number (stages are keyed by the
             seed and read only the stages they need), apart from the timing fields.
+        scheduler: a Dask scheduler address (``--scheduler tcp://HOST:8786``), ``Client`` or
+            ``LocalCluster``: the stages run on its workers instead (``workers`` is then unused;
+            they must see ``out_dir`` and the world and config files).
         figures: draw ``figures/`` (False: the tables, metrics and a report without images, e.g.
             for the many runs of a sweep).
         overrides: dotted config fields (``{"mushroom_body.eta": 0.005}``) set on every preset after
@@ -382,7 +386,7 @@ def reproduce(
 
     Returns the metrics dict (also in ``metrics.json``).
     """
-    workers = check_workers(workers)
+    workers, scheduler = check_workers(workers), check_scheduler(scheduler)
     from neuroant.experiments.data_files import (
         write_agent_files,
         write_trajectories_table,
@@ -398,7 +402,7 @@ def reproduce(
     t0 = time.perf_counter()
     bar = runner.bar(len(stages) + 3, "reproduce")
     with runner, bar:  # Ctrl-C: RunInterrupted (what finished); a failed start: no folder left
-        runner.run_stages(stages, bar, workers=workers)
+        runner.run_stages(stages, bar, workers=workers, scheduler=scheduler)
         analysis = analyse(setup)
         runner.write_csv("walks.csv", analysis["walk_rows"])
         runner.write_csv("homing.csv", analysis["homing_rows"], columns=HOMING_COLUMNS)
