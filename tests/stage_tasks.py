@@ -31,3 +31,10 @@ class Fail:
 
     def __call__(self, reader):
         raise self.error("boom in the worker")
+
+
+def synthetic_eye(world, spacing_m, config):
+    """An eye factory a worker process can unpickle (by name): the tests' :class:`helpers.SyntheticEye`."""
+    from helpers import SyntheticEye
+
+    return SyntheticEye()

@@ -169,7 +169,7 @@ def test_a_dask_cluster_gives_the_same_files_as_one_worker(serial_run, tmp_path)
     _assert_same_run(serial_run, tmp_path / "dask")
 
 
-@pytest.mark.parametrize("command", ["reproduce"])
+@pytest.mark.parametrize("command", ["reproduce", "ringtest"])
 def test_a_bad_scheduler_address_is_refused_before_any_work(tmp_path, capsys, command):
     out = tmp_path / "o"
     assert cli_main([command, "--quick", "--scheduler", "localhost:8786", "--out", str(out), "--no-progress"]) == 2

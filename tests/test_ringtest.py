@@ -211,8 +211,8 @@ def test_ringtest_end_to_end_writes_every_file_and_resumes(tmp_path):
     cfg_path = tmp_path / "tiny.toml"
     _tiny().save(cfg_path)
     out = tmp_path / "rt"
-    kw = dict(out_dir=out, n_agents=2, seed=1, config_path=cfg_path, rotations_deg=[90.0], progress=False,
-              eye_factory=lambda world, spacing, config: SyntheticEye())
+    kw = {"out_dir": out, "n_agents": 2, "seed": 1, "config_path": cfg_path, "rotations_deg": [90.0], "progress": False,
+          "eye_factory": lambda world, spacing, config: SyntheticEye()}
     m = rt.run_ringtest(**kw)
     for name in ("ringtest.json", "report.md", "equivalence.csv", "state.json"):
         assert (out / name).is_file(), name
@@ -240,12 +240,46 @@ def test_ringtest_end_to_end_writes_every_file_and_resumes(tmp_path):
     assert json.dumps(to_jsonable(again["equivalence"]), sort_keys=True) == json.dumps(saved["equivalence"], sort_keys=True)
 
 
+def test_workers_give_the_same_files_as_one(tmp_path):
+    """``workers=2`` and ``workers=1``: the same stage files, equivalence.csv and ringtest.json, byte for
+    byte (apart from the timing fields and the command, which names --out); the stages declare their needs."""
+    from stage_tasks import synthetic_eye
+
+    cfg_path = tmp_path / "tiny.toml"
+    _tiny().save(cfg_path)
+    kw = {"n_agents": 2, "seed": 1, "config_path": cfg_path, "rotations_deg": [90.0], "world": "empty",
+          "progress": False, "eye_factory": synthetic_eye}
+    setup = rt.prepare(tmp_path / "plan", **kw)
+    needs = {s.name: s.needs for s in rt.stage_list(setup)}
+    assert needs == {"walks-vector": (), "walks-ring": (), "replay-vector": ("walks-vector",),
+                     "replay-ring": ("walks-ring",), "homing-vector": ("walks-vector",), "homing-ring": ("walks-ring",),
+                     "rotation-90-after1-vector": ("walks-vector",), "rotation-90-after1-ring": ("walks-ring",),
+                     "plume-vector": (), "plume-ring": ()}
+    one, two = tmp_path / "one", tmp_path / "two"
+    m1 = rt.run_ringtest(out_dir=one, workers=1, **kw)
+    m2 = rt.run_ringtest(out_dir=two, workers=2, **kw)
+    assert set(m2["stage_wall_s"]) == set(needs)  # every stage ran, in the workers
+    for name in needs:
+        assert (one / "stages" / f"{name}.pt").read_bytes() == (two / "stages" / f"{name}.pt").read_bytes(), name
+    assert (one / "equivalence.csv").read_bytes() == (two / "equivalence.csv").read_bytes()
+    other = ("wall_time_s", "stage_wall_s", "stage_wall_all_runs_s", "command")
+    saved = [{k: v for k, v in json.loads((d / "ringtest.json").read_text()).items() if k not in other}
+             for d in (one, two)]
+    assert saved[0] == saved[1] and m1["command"].replace(str(one), str(two)) == m2["command"]
+    with pytest.raises(rt.RingTestError, match="cannot be sent to worker processes"):
+        rt.run_ringtest(out_dir=tmp_path / "lambda", workers=2, **{**kw, "eye_factory": lambda w, s, c: SyntheticEye()})
+    assert not (tmp_path / "lambda").exists()
+
+
 def test_cli_parser_registers_ringtest():
     p = argparse.ArgumentParser()
     sub = p.add_subparsers(dest="command")
     rt.add_parser(sub, "ringtest", "help")
     args = p.parse_args(["ringtest", "--agents", "4", "--quick", "--rotation-deg", "45", "--rotation-deg", "90"])
     assert args.agents == 4 and args.quick and args.rotation_deg == [45.0, 90.0] and args.func is rt._cmd_ringtest
+    assert args.workers is None and args.scheduler is None  # unset: the usable cores, no cluster
+    args = p.parse_args(["ringtest", "--workers", "2", "--scheduler", "tcp://127.0.0.1:8786"])
+    assert args.workers == 2 and args.scheduler == "tcp://127.0.0.1:8786"
     with pytest.raises(rt.RingTestError, match="--agents"):
         rt.run_ringtest(n_agents=1)
 

@@ -4,7 +4,8 @@
 - :mod:`neuroant.experiments.config`  -- :class:`ExperimentConfig`, presets and overlays (``configs/``).
 - :mod:`neuroant.experiments.outputs` -- ``--out`` checks, ``--overwrite``'s layout, the Ctrl-C line.
 - :mod:`neuroant.experiments.reproduce` -- the paper's experiments (``neuroant reproduce``).
-- :mod:`neuroant.experiments.ringtest` -- vector sum against ring attractor (``neuroant ringtest``).
+- :mod:`neuroant.experiments.ringtest` -- vector sum against ring attractor (``neuroant ringtest``);
+  its stages in :mod:`neuroant.experiments.ringtest_stages`.
 - :mod:`neuroant.experiments.executor` -- where independent work runs: this process, a local process
   pool (``--workers``) or a Dask cluster (``--scheduler``).
 - :mod:`neuroant.experiments.parallel` -- stages as a DAG in worker processes; the parent owns the record.

@@ -31,12 +31,14 @@ shifted by the offset L to give the Learning Vector. The report has four parts:
 
 The analyses are :mod:`neuroant.analysis.agreement`'s and :mod:`neuroant.analysis.statistics`'s,
 the figures :mod:`neuroant.analysis.figures.ring`'s, the report :mod:`neuroant.analysis.ring_report`'s;
-this module runs the experiment: configs, stages, analysis of the stored stages, CLI.
+the stages (each with the stages it needs and a worker task) :mod:`.ringtest_stages`'s; this module
+runs the experiment: configs, analysis of the stored stages, CLI.
 
 The run is an experiment on :class:`neuroant.experiments.runner.Runner`: resumable stage by stage
 (``--resume``; a resume with other settings is refused naming them), ``--overwrite`` to start a
-used ``--out`` afresh, and it writes ``figures/*.png``, ``ringtest.json``, ``equivalence.csv`` and
-``report.md`` atomically. Its settings are TOML: ``configs/ringtest.toml`` (``[ringtest]``: agents,
+used ``--out`` afresh, ``--workers N`` (or ``--scheduler tcp://HOST:8786``, a Dask cluster) for
+its independent stages (the same files for any N), and it writes ``figures/*.png``,
+``ringtest.json``, ``equivalence.csv`` and ``report.md`` atomically. Its settings are TOML: ``configs/ringtest.toml`` (``[ringtest]``: agents,
 rotations, margin), and for ``--quick`` reproduce's ``quick.toml`` then ``ringtest_quick.toml``.
 """
 
@@ -44,7 +46,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -78,7 +79,7 @@ from neuroant.analysis.figures import (
     plot_static_sweep,
     plot_step_agreement,
 )
-from neuroant.analysis.measures import downwind_lean_m, inward_index  # noqa: F401
+from neuroant.analysis.measures import downwind_lean_m, inward_index
 from neuroant.analysis.ring_report import fmt, verdict, write_report
 from neuroant.analysis.statistics import (  # noqa: F401
     equivalence_rows,
@@ -86,10 +87,8 @@ from neuroant.analysis.statistics import (  # noqa: F401
     prediction_row,
     required_sample_size,
 )
-from neuroant.brain import MushroomBody
 from neuroant.brain.central_complex import wrap_angle  # noqa: F401
 from neuroant.config import ConfigError, ModelConfig
-from neuroant.errors import NeuroantError
 from neuroant.experiments.config import (
     ExperimentConfig,
     Overlay,
@@ -99,9 +98,25 @@ from neuroant.experiments.config import (
     load_preset,
     split_sections,
 )
+from neuroant.experiments.executor import (
+    add_scheduler_option,
+    add_workers_option,
+    check_scheduler,
+    check_workers,
+)
 from neuroant.experiments.outputs import check_out_dir
+from neuroant.experiments.ringtest_stages import (  # noqa: F401
+    FUSIONS,
+    RingSetup,
+    RingTestError,
+    check_eye_factory,
+    fusion_configs,
+    homing_test_fused,
+    rotation_conditions,
+    stage_list,
+)
 from neuroant.experiments.runner import Runner, world_identity
-from neuroant.sim.homing import HomingResult, homing_test
+from neuroant.sim.homing import HomingResult
 from neuroant.sim.replay import StepReplay, replay_walk, replay_walks  # noqa: F401
 from neuroant.sim.walks import (  # noqa: F401
     Brain,
@@ -110,13 +125,8 @@ from neuroant.sim.walks import (  # noqa: F401
     run_learning_walks,
 )
 
-FUSIONS = {"vector": "vector_sum", "ring": "ring_attractor"}
 #: The files a run writes besides the runner's own (what ``--overwrite`` may delete).
 LAYOUT = ("figures/*.png", "ringtest.json", "equivalence.csv", "report.md")
-
-
-class RingTestError(NeuroantError, ValueError):
-    """Bad arguments to the ring test (the message names the argument)."""
 
 
 # ============================================================================================
@@ -187,101 +197,12 @@ def ringtest_configs(config_path: str | Path | None, quick: bool, n_agents: int 
     return model.replace(learning_vector={"fusion": "vector_sum"}), experiment, settings
 
 
-def fusion_configs(base: ModelConfig) -> dict[str, ModelConfig]:
-    """``{'vector': ..., 'ring': ...}``: ``base`` with the vector-sum and the ring-attractor fusion."""
-    return {name: base.replace(learning_vector={"fusion": fusion}) for name, fusion in FUSIONS.items()}
-
-
 # ============================================================================================
-# Homing test with a choice of fusion
+# The run: stages (neuroant.experiments.ringtest_stages), analysis, figures and report
 # ============================================================================================
 
 
-def homing_test_fused(
-    stage_mbs: list[MushroomBody], eye, config: ModelConfig, keys: torch.Tensor, fusion: str = "vector_sum",
-    progress: bool = False, walk_records: list | None = None,
-) -> HomingResult:
-    """:func:`neuroant.sim.homing.homing_test` with the odour and vision cues fused by ``fusion``.
-
-    ``'vector_sum'`` is the paper's homing test; ``'ring_attractor'`` feeds theta_O and theta_V
-    with weights alpha and gamma into the ring and turns onto its bump with the steering
-    read-out (``RingAttractorConfig.steering_gain``).
-    """
-    if fusion not in FUSIONS.values():
-        raise RingTestError(f"fusion must be one of {list(FUSIONS.values())}, got {fusion!r}")
-    if len(stage_mbs) == 0:
-        raise RingTestError("homing_test_fused needs at least one stage")
-    return homing_test(stage_mbs, eye, config, keys, progress=progress, fusion=fusion, walk_records=walk_records)
-
-
-# ============================================================================================
-# The run: stages, analysis, figures and report
-# ============================================================================================
-
-
-@dataclass
-class _Setup:
-    out_dir: Path
-    n_agents: int
-    seed: int
-    quick: bool
-    world_spec: str | None
-    base: ModelConfig
-    rotations_deg: tuple[float, ...]
-    margin: float
-    progress: bool
-    experiment: ExperimentConfig  # world, rotations, homing: no longer part of ModelConfig
-    runner: Runner
-
-
-def _rotation_conditions(setup: _Setup) -> list[tuple[float, int]]:
-    K = setup.base.walks.n_walks
-    after = [int(a) for a in setup.experiment.rotate_after_walks if 1 <= int(a) < K]
-    return [(float(r), a) for r in setup.rotations_deg for a in after]
-
-
-def _stages(setup: _Setup) -> list[tuple[str, Callable[[], Any]]]:
-    runner = setup.runner
-
-    def eye(spacing: float):  # the runner's factory: one world, one eye per grid spacing
-        return runner.eye(runner.world_for(setup.experiment), setup.base, spacing_m=spacing)
-
-    cfgs = fusion_configs(setup.base)
-    walk_eye = lambda: eye(setup.base.vision.grid_spacing_m)
-    walks = lambda f: LearningWalkResult.from_payload(runner.load(f"walks-{f}"))
-    stages: list[tuple[str, Callable[[], Any]]] = []
-    for f, cfg in cfgs.items():
-        stages.append((f"walks-{f}", lambda cfg=cfg: run_learning_walks(
-            cfg, walk_eye(), setup.n_agents, setup.seed, progress=setup.progress)[0].to_payload()))
-    for f, cfg in cfgs.items():
-        stages.append((f"replay-{f}", lambda f=f, cfg=cfg: [r.to_dict() for r in replay_walks(
-            walks(f), walk_eye(), cfg, cfgs, progress=setup.progress)]))
-    if "homing" in setup.experiment.stages:
-        for f, cfg in cfgs.items():
-            def homing(f=f, cfg=cfg):
-                res = walks(f)
-                mbs = [MushroomBody.from_snapshot(s) for s in res.mb_snapshots]
-                return homing_test_fused(mbs, eye(cfg.homing.grid_spacing_m), cfg, res.keys, fusion=FUSIONS[f],
-                                         progress=setup.progress, walk_records=res.records).to_dict()
-
-            stages.append((f"homing-{f}", homing))
-    for angle, after in _rotation_conditions(setup):
-        for f, cfg in cfgs.items():
-            def rotated(f=f, cfg=cfg, angle=angle, after=after):
-                base_eye = walk_eye()
-                rot = base_eye.rotated(math.radians(angle))
-                return continue_walks(cfg, lambda k: rot if k >= after else base_eye, walks(f), after,
-                                      setup.progress).to_payload()
-
-            stages.append((f"rotation-{angle:g}-after{after}-{f}", rotated))
-    for f, cfg in cfgs.items():
-        plume = load_preset("asymmetric-odour", cfg)
-        stages.append((f"plume-{f}", lambda plume=plume: run_learning_walks(
-            plume, walk_eye(), setup.n_agents, setup.seed, progress=setup.progress)[0].to_payload()))
-    return stages
-
-
-def _analyse(setup: _Setup) -> dict:
+def _analyse(setup: RingSetup) -> dict:
     runner = setup.runner
     cfgs = fusion_configs(setup.base)
     results = {f: LearningWalkResult.from_payload(runner.load(f"walks-{f}")) for f in FUSIONS}
@@ -320,7 +241,7 @@ def _analyse(setup: _Setup) -> dict:
                                            else [float(v) for v in getattr(table, band).mean(0)]) for band in HOMING_BANDS}
 
     preds = []
-    for angle, after in _rotation_conditions(setup):
+    for angle, after in rotation_conditions(setup):
         treated = {f: LearningWalkResult.from_payload(runner.load(f"rotation-{angle:g}-after{after}-{f}")).records[after] for f in FUSIONS}
         control = {f: results[f].records[after] for f in FUSIONS}
         label = "naive" if after <= 1 else "experienced"
@@ -343,7 +264,7 @@ def _analyse(setup: _Setup) -> dict:
     return {"metrics": metrics, "rows": rows, "results": results, "replays": replays, "homing": homing}
 
 
-def _figures(setup: _Setup, analysis: dict) -> dict[str, str]:
+def _figures(setup: RingSetup, analysis: dict) -> dict[str, str]:
     out = setup.out_dir / "figures"
     m = analysis["metrics"]
     figs = {
@@ -359,12 +280,9 @@ def _figures(setup: _Setup, analysis: dict) -> dict[str, str]:
     return {k: str(Path(v).relative_to(setup.out_dir)) for k, v in figs.items()}
 
 
-# ---------------------------------------------------------------------------------- entry point
-
-
-
-
-# ---------------------------------------------------------------------------------- entry point
+# ============================================================================================
+# Entry point
+# ============================================================================================
 
 
 def prepare(
@@ -372,7 +290,7 @@ def prepare(
     quick: bool = False, resume: bool = False, config_path: str | Path | None = None,
     rotations_deg: Sequence[float] | None = None, margin: float | None = None, progress: bool = True,
     eye_factory: Callable[[Any, float, ModelConfig], Any] | None = None, overwrite: bool = False,
-) -> _Setup:
+) -> RingSetup:
     """Check every input (``--out`` first), then build the runner: bad inputs compute and delete nothing."""
     if n_agents is not None:  # the flags' own checks first: cheap, and they name the flag
         RingTestSettings(n_agents, (0.0,), 0.5)
@@ -392,7 +310,7 @@ def prepare(
                 "rotations_deg": list(rs.rotations_deg), "version": __version__}  # fmt: skip
     runner = Runner(out_dir, settings, resume=resume, progress=progress, world_spec=world, overwrite=overwrite,
                     eye_factory=eye_factory, layout=LAYOUT)
-    return _Setup(Path(out_dir), rs.agents, seed, quick, world, base, rs.rotations_deg, rs.margin, progress,
+    return RingSetup(Path(out_dir), rs.agents, seed, quick, world, base, rs.rotations_deg, rs.margin, progress,
                   experiment, runner)
 
 
@@ -410,6 +328,8 @@ def run_ringtest(
     eye_factory: Callable[[Any, float, ModelConfig], Any] | None = None,
     command: str | None = None,
     overwrite: bool = False,
+    workers: int = 1,
+    scheduler: Any = None,
 ) -> dict:
     """Run the ring test and write ``figures/``, ``ringtest.json``, ``equivalence.csv``, ``report.md``.
 
@@ -425,17 +345,24 @@ def run_ringtest(
             and ``rotated(rad)``); default :class:`neuroant.vision.WorldView`. Tests pass a synthetic eye.
         overwrite: delete a previous run's outputs in ``out_dir`` first (without it and without
             ``resume`` a non-empty ``out_dir`` is refused).
+        workers: worker processes for independent stages (``--workers``; 1: every stage in this
+            process); the files are the same for any number, apart from the timing fields. With
+            workers, ``eye_factory`` must pickle (a top-level function or class).
+        scheduler: a Dask scheduler address (``tcp://HOST:8786``), ``Client`` or ``LocalCluster``:
+            the stages run on its workers instead (``workers`` is then unused).
 
     Returns the metrics (also in ``ringtest.json``).
     """
+    workers, scheduler = check_workers(workers), check_scheduler(scheduler)
+    check_eye_factory(eye_factory, workers, scheduler)
     setup = prepare(out_dir, world, n_agents, seed, quick, resume, config_path, rotations_deg, margin, progress,
                     eye_factory, overwrite)
     runner = setup.runner
-    stages = _stages(setup)
+    stages = stage_list(setup, eye_factory)
     t0 = time.perf_counter()
     bar = runner.bar(len(stages) + 2, "ringtest")
     with runner, bar:  # Ctrl-C: RunInterrupted (what finished); a failed start: no folder left
-        runner.run_stages(stages, bar)
+        runner.run_stages(stages, bar, workers=workers, scheduler=scheduler)
         analysis = _analyse(setup)
         metrics = analysis["metrics"]
         runner.write_csv("equivalence.csv", metrics["equivalence"]["rows"])
@@ -468,7 +395,7 @@ def _cmd_ringtest(args: argparse.Namespace) -> int:
     m = run_ringtest(
         out_dir=args.out, world=args.world, n_agents=args.agents, seed=args.seed, quick=args.quick,
         resume=args.resume, config_path=args.config, rotations_deg=args.rotation_deg, margin=args.margin,
-        progress=not args.no_progress, overwrite=args.overwrite,
+        progress=not args.no_progress, overwrite=args.overwrite, workers=args.workers, scheduler=args.scheduler,
     )  # fmt: skip
     eq = m["equivalence"]["verdicts"]
     print(f"wrote {Path(args.out) / 'report.md'}; winner-take-all threshold: {fmt(m['static']['wta_threshold_deg'])} deg")
@@ -494,6 +421,8 @@ def add_parser(subparsers, name: str = "ringtest", help: str = "compare vector-s
                    help="panorama rotation to test (repeatable; default 90 and 135)")
     p.add_argument("--margin", type=float, default=None,
                    help="TOST margin as a fraction of the vector model's mean (default: configs/ringtest.toml's, 0.1)")
+    add_workers_option(p, "independent stages")
+    add_scheduler_option(p, "the independent stages")
     p.add_argument("--threads", type=int, default=1, help="torch threads")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_ringtest)
