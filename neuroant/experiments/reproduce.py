@@ -39,9 +39,9 @@ from neuroant.experiments.config import (
     load_experiment,
     load_overlay,
 )
-from neuroant.experiments.executor import check_workers
+from neuroant.experiments.executor import check_scheduler, check_workers
 from neuroant.experiments.outputs import check_out_dir
-from neuroant.experiments.parallel import Stage
+from neuroant.experiments.parallel import Stage, WorkerRunner, worker_state
 from neuroant.experiments.runner import Runner, WorldsAndEyes, world_identity
 from neuroant.sim.homing import homing_test
 from neuroant.sim.records import WalkRecord
@@ -283,30 +283,6 @@ def worker_inputs(setup: Setup) -> str:
                        "presets": [[n, p.model.to_dict(), p.experiment.to_dict()] for n, p in setup.presets.items()]})
 
 
-class _WorkerRunner:
-    """What a stage function uses of the runner, in a worker: the process's worlds and eyes, and
-    the stages the task needs (read-only); no progress bars (the parent counts stages)."""
-
-    progress = False
-
-    def __init__(self, resources: WorldsAndEyes, reader):
-        self.resources, self.reader = resources, reader
-
-    def has(self, name: str) -> bool:
-        return self.reader.has(name)
-
-    def load(self, name: str) -> Any:
-        return self.reader.load(name)
-
-    def __getattr__(self, name: str) -> Any:  # world_name, world, world_for, eye
-        return getattr(self.resources, name)
-
-
-#: Per worker process: the presets and the world/eye cache of each run it has served (an eye's
-#: amplitude grid is then built once per process, as in a serial run).
-_WORKER_CACHE: dict[str, tuple[dict[str, Preset], WorldsAndEyes]] = {}
-
-
 @dataclass(frozen=True)
 class StageTask:
     """One stage of a run for a worker (picklable): the run's inputs (:func:`worker_inputs`), the
@@ -317,16 +293,16 @@ class StageTask:
     preset: str
 
     def __call__(self, reader) -> dict:
-        if self.inputs not in _WORKER_CACHE:
-            d = json.loads(self.inputs)
-            presets = {n: Preset(n, ModelConfig.from_dict(m), ExperimentConfig.from_dict(e)) for n, m, e in d["presets"]}
-            _WORKER_CACHE.clear()  # one run at a time: drop an earlier run's worlds and eyes
-            _WORKER_CACHE[self.inputs] = presets, WorldsAndEyes(d["world_spec"])
-        presets, resources = _WORKER_CACHE[self.inputs]
-        d = json.loads(self.inputs)
+        d, presets, resources = worker_state(self.inputs, self.inputs, _worker_build)
         setup = Setup(Path(d["out_dir"]), d["n_agents"], d["seed"], d["quick"], d["world_spec"], presets,
-                      _WorkerRunner(resources, reader))
+                      WorkerRunner(resources, reader))
         return STAGE_FUNCS[self.kind](setup, presets[self.preset])
+
+
+def _worker_build(d: dict) -> tuple[dict, dict[str, Preset], WorldsAndEyes]:
+    """A worker's state for one run (:func:`~.parallel.worker_state`): the inputs, presets, worlds and eyes."""
+    presets = {n: Preset(n, ModelConfig.from_dict(m), ExperimentConfig.from_dict(e)) for n, m, e in d["presets"]}
+    return d, presets, WorldsAndEyes(d["world_spec"])
 
 
 # --------------------------------------------------------------------------------------------
@@ -383,6 +359,7 @@ def reproduce(
     workers: int = 1,
     overrides: dict[str, Any] | None = None,
     figures: bool = True,
+    scheduler: Any = None,
 ) -> dict:
     """Run the experiments and write ``figures/``, ``metrics.json``, ``walks.csv``, ``homing.csv``, ``report.md``,
     ``trajectories.csv.gz`` (``.parquet`` with pyarrow) and ``agents/<preset>.safetensors`` (+ ``.json``).
@@ -399,6 +376,9 @@ def reproduce(
         workers: worker processes for independent stages (``--workers``); 1: every stage in this
             process, as before. The outputs are the same for any number (stages are keyed by the
             seed and read only the stages they need), apart from the timing fields.
+        scheduler: a Dask scheduler address (``--scheduler tcp://HOST:8786``), ``Client`` or
+            ``LocalCluster``: the stages run on its workers instead (``workers`` is then unused;
+            they must see ``out_dir`` and the world and config files).
         figures: draw ``figures/`` (False: the tables, metrics and a report without images, e.g.
             for the many runs of a sweep).
         overrides: dotted config fields (``{"mushroom_body.eta": 0.005}``) set on every preset after
@@ -406,7 +386,7 @@ def reproduce(
 
     Returns the metrics dict (also in ``metrics.json``).
     """
-    workers = check_workers(workers)
+    workers, scheduler = check_workers(workers), check_scheduler(scheduler)
     from neuroant.experiments.data_files import (
         write_agent_files,
         write_trajectories_table,
@@ -422,7 +402,7 @@ def reproduce(
     t0 = time.perf_counter()
     bar = runner.bar(len(stages) + 3, "reproduce")
     with runner, bar:  # Ctrl-C: RunInterrupted (what finished); a failed start: no folder left
-        runner.run_stages(stages, bar, workers=workers)
+        runner.run_stages(stages, bar, workers=workers, scheduler=scheduler)
         analysis = analyse(setup)
         runner.write_csv("walks.csv", analysis["walk_rows"])
         runner.write_csv("homing.csv", analysis["homing_rows"], columns=HOMING_COLUMNS)
