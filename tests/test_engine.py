@@ -48,10 +48,10 @@ class _SumMB:
         self.w_kc2mbon = torch.zeros(n_agents, 1, dtype=F64)
         self.learned = []
 
-    def novelty(self, r_vpn):
+    def novelty(self, r_vpn, check=True):
         return r_vpn.sum(-1)
 
-    def active_kcs(self, r_vpn):
+    def active_kcs(self, r_vpn, check=True):
         return torch.ones(r_vpn.shape[:-1], dtype=F64)
 
     def learn(self, r_vpn, mask):

@@ -129,7 +129,7 @@ def registered() -> tuple[str, ...]:
 
 
 def _odour_sense(ctx: CueContext) -> tuple[torch.Tensor, torch.Tensor]:
-    out = ctx.brain.lh(ctx.xy_m, ctx.sigma_m, surrogate=ctx.odour_surrogate)
+    out = ctx.brain.lh(ctx.xy_m, ctx.sigma_m, surrogate=ctx.odour_surrogate, check=False)
     return out.familiarity, out.direction_rad
 
 

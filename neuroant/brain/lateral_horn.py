@@ -232,13 +232,16 @@ class LateralHorn(nn.Module):
         """theta_O ``(B,)`` at ``xy_m (B, 2)`` by ``config.direction``."""
         return self(xy_m, sigma_m).direction_rad
 
-    def forward(self, xy_m: torch.Tensor, sigma_m: torch.Tensor | float | None = None, surrogate: bool = False) -> LHOutput:
+    def forward(self, xy_m: torch.Tensor, sigma_m: torch.Tensor | float | None = None, surrogate: bool = False,
+                check: bool = True) -> LHOutput:  # fmt: skip
         """``LHOutput(familiarity (B,), direction_rad (B,))`` for agents at ``xy_m (B, 2)``.
 
         ``surrogate``: the ``'sampling'`` argmax keeps its value but takes the gradient of the
         ``'soft_argmax'`` direction (straight-through, for fitting); no effect otherwise.
+        ``check=False`` skips the position checks (the walk engine's hot loop: its own positions).
         """
-        self._check_xy(xy_m)
+        if check:
+            self._check_xy(xy_m)
         if xy_m.dim() != 2:
             raise LateralHornInputError(f"xy_m has shape {tuple(xy_m.shape)}; expected (B, 2)")
         c = self.config

@@ -317,8 +317,12 @@ class LearningVector(nn.Module):
             n_observed=torch.zeros(batch, dtype=torch.int64, device=init.device),
         )
 
-    def observe(self, state: LVState, r_mbon: torch.Tensor, mask: torch.Tensor | None = None) -> LVState:
-        """Push this step's ``r_mbon (B,)`` into the window (agents where ``mask (B,)`` is True)."""
+    def observe(self, state: LVState, r_mbon: torch.Tensor, mask: torch.Tensor | None = None,
+                check: bool = True) -> LVState:  # fmt: skip
+        """Push this step's ``r_mbon (B,)`` into the window (agents where ``mask (B,)`` is True);
+        ``check=False`` skips the shape checks (the walk engine's hot loop)."""
+        if not check:
+            return push_window(state, r_mbon, mask)
         if state.window.dim() != 2 or state.window.shape[1] != self.window:
             raise LearningVectorError(f"state.window must be (B, {self.window}), got {tuple(state.window.shape)}")
         B = state.window.shape[0]

@@ -385,23 +385,24 @@ class MushroomBody(nn.Module):
         return vpn_activity(r_vpn)
 
     # ---- API -------------------------------------------------------------------------------
-    def novelty(self, r_vpn: torch.Tensor) -> torch.Tensor:
-        """``r_mbon (B, [P])`` for VPN input ``r_vpn (B, [P,] n_vpn)``; no learning."""
-        return self._novelty(self._check_r_vpn(r_vpn))
+    def novelty(self, r_vpn: torch.Tensor, check: bool = True) -> torch.Tensor:
+        """``r_mbon (B, [P])`` for VPN input ``r_vpn (B, [P,] n_vpn)``; no learning. ``check=False``
+        skips the input checks (the walk engine's hot loop, whose views come from the eye)."""
+        return self._novelty(self._check_r_vpn(r_vpn) if check else vpn_activity(r_vpn))
 
     def _novelty(self, r: torch.Tensor) -> torch.Tensor:
         w_single, w_multi = self._readout()
         c = self.config
         return mbon_from_vpn(r, self.wiring, w_single, w_multi, c.kc_threshold, c.surrogate_temperature, self.surrogate)
 
-    def active_kcs(self, r_vpn: torch.Tensor) -> torch.Tensor:
+    def active_kcs(self, r_vpn: torch.Tensor, check: bool = True) -> torch.Tensor:
         """Number of KCs that fire for ``r_vpn (B, [P,] n_vpn)``: ``(B, [P])`` (hard threshold).
 
         The MBON drive of an unlearned MB (all ``w_kc2mbon`` = 1); ``r_mbon / active_kcs`` is
         the mean KC->MBON weight of the firing KCs, a familiarity free of how many KCs a view
         happens to recruit.
         """
-        r = self._check_r_vpn(r_vpn)
+        r = self._check_r_vpn(r_vpn) if check else vpn_activity(r_vpn)
         w_ones = torch.ones_like(self.w_kc2mbon[:1]).expand_as(self.w_kc2mbon)
         ones_single, ones_multi = _readout_weights(self.wiring, w_ones)
         return mbon_from_vpn(r.detach(), self.wiring, ones_single, ones_multi, self.config.kc_threshold)

@@ -20,6 +20,8 @@ views in one batch.
 
 from __future__ import annotations
 
+import functools
+
 import torch
 
 from neuroant.brain.cues import CueContext
@@ -33,24 +35,29 @@ def unit(angle_rad: torch.Tensor) -> torch.Tensor:
     return torch.stack([torch.cos(angle_rad), torch.sin(angle_rad)], dim=-1)
 
 
+@functools.lru_cache(maxsize=16)
+def _probe_constants(count: int, distances_m: tuple, dtype) -> tuple[torch.Tensor, torch.Tensor]:
+    """The probe directions ``(P,)`` and distances ``(K,)`` (made once, not every step; never written to)."""
+    return probe_angles(count).to(dtype), torch.tensor([float(v) for v in distances_m], dtype=dtype)
+
+
 def probe_offsets(senses: Senses, heading_rad: torch.Tensor, dtype=torch.float64) -> tuple[torch.Tensor, torch.Tensor]:
     """Probe directions ``(n, P)`` and offsets ``(n, K P, 2)`` (distance-major) for ``heading_rad (n,)``."""
-    angles = probe_angles(senses.probe_count).to(dtype)
+    angles, d = _probe_constants(senses.probe_count, tuple(senses.probe_distances_m), dtype)
     n = heading_rad.shape[0]
     ang = (angles[None, :] + (heading_rad[:, None] if senses.probe_relative else 0.0)).expand(n, -1)
-    d = torch.tensor([float(v) for v in senses.probe_distances_m], dtype=dtype)
     offsets = (d[:, None, None, None] * unit(ang)[None]).transpose(0, 1)  # (n, K, P, 2)
     return ang, offsets.reshape(n, len(senses.probe_distances_m) * senses.probe_count, 2)
 
 
-def _per_agent(mb, r_vpn: torch.Tensor, fn) -> torch.Tensor:
+def _per_agent(mb, r_vpn: torch.Tensor, fn, **kw) -> torch.Tensor:
     """``fn`` (the MB's novelty or active-KC count) of ``r_vpn (B, [V,] n_vpn)`` for ``B = n_agents x W``
     walkers: each agent reads its walkers' views as one batch. Returns ``(B, [V])``."""
     W = r_vpn.shape[0] // mb.n_agents
     if W == 1:
-        return fn(r_vpn)
+        return fn(r_vpn, **kw)
     lead = r_vpn.shape[1:-1]
-    out = fn(r_vpn.reshape(mb.n_agents, -1, r_vpn.shape[-1]))
+    out = fn(r_vpn.reshape(mb.n_agents, -1, r_vpn.shape[-1]), **kw)
     return out.reshape(r_vpn.shape[0], *lead)
 
 
@@ -67,14 +74,14 @@ def _read_views(mb, amp: torch.Tensor, idx: torch.Tensor, li: torch.Tensor, B: i
         r_all = torch.zeros(B, 1 + V, n_vpn, dtype=amp.dtype)
         r_all[:, 0].index_put_((idx,), amp[:n_view])
         r_all[:, 1:].index_put_((li,), amp[n_view:].view(li.shape[0], V, n_vpn))
-        novelty = _per_agent(mb, r_all, mb.novelty)
+        novelty = _per_agent(mb, r_all, mb.novelty, check=False)
         return novelty[:, 0], novelty[:, 1:], r_all[:, 1:]
     r_vpn = torch.zeros(B, n_vpn, dtype=amp.dtype).index_put_((idx,), amp[:n_view])
-    r_mbon = _per_agent(mb, r_vpn, mb.novelty)
+    r_mbon = _per_agent(mb, r_vpn, mb.novelty, check=False)
     if bool(learn.any()):
         mb.learn(r_vpn.detach(), learn)
     r_vpn_p = torch.zeros(B, V, n_vpn, dtype=amp.dtype).index_put_((li,), amp[n_view:].view(li.shape[0], V, n_vpn))
-    probes = _per_agent(mb, r_vpn_p, mb.novelty) if li.shape[0] else torch.zeros(B, V, dtype=r_mbon.dtype)
+    probes = _per_agent(mb, r_vpn_p, mb.novelty, check=False) if li.shape[0] else torch.zeros(B, V, dtype=r_mbon.dtype)
     return r_mbon, probes, r_vpn_p
 
 
@@ -97,7 +104,7 @@ def _probe_compass(mb, probe_novelty, r_vpn_p, ang, li, plan, senses, mbon_noise
         if mbon_noise is not None and senses.mbon_noise_sd > 0:
             signal = signal + senses.mbon_noise_sd * mbon_noise
         if senses.signal == "normalised":
-            signal = signal / _per_agent(mb, r_vpn_p, mb.active_kcs).to(dt).clamp_min(1.0)
+            signal = signal / _per_agent(mb, r_vpn_p, mb.active_kcs, check=False).to(dt).clamp_min(1.0)
         signal = signal.view(B, len(senses.probe_distances_m), -1).sum(1)
         ang_all = torch.zeros(B, ang.shape[1], dtype=dt).index_put_((li,), ang)
         theta_v = _theta_v(signal, ang_all, senses, grad).to(dt)

@@ -20,7 +20,7 @@ from neuroant.sim.state import Percept, Plan, StepOutput, WalkState
 def step(brain, state: WalkState, plan: Plan, percept: Percept, policy, t: int) -> tuple[WalkState, StepOutput]:
     """One step of ``B`` agents at time ``t`` (steps taken so far); returns the new state and read-out."""
     active = plan.active
-    lv_state = brain.lv.observe(state.lv, percept.r_mbon, active)
+    lv_state = brain.lv.observe(state.lv, percept.r_mbon, active, check=False)
     out = policy.fuse(brain.lv, lv_state, percept, plan, t)
     heading = torch.where(active, policy.turn(state, plan, out.lv, t), state.heading_rad)
     step_xy = policy.step_m * unit(heading) * active[:, None].to(state.xy_m.dtype)
