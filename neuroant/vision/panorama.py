@@ -186,10 +186,14 @@ class LowResPanorama:
         """``(b, h, W / g)`` float32 block rows of one part of the renderer's coverage (:meth:`block_rows`)."""
         n_sky = self.spec.n_sky_rows
         ground = g * self._ry64[:, n_sky:].sum(1, keepdim=True)  # below the horizon: ground in every view
-        covered = (cov.counts.transpose(1, 2) > 0).view(torch.uint8).to(torch.float64)  # (b, rows, W)
+        b, W, rows = cov.counts.shape
+        # covered pixels per block, summed in the counts' own (b, W, rows) layout (rows contiguous:
+        # a fast reduction) before the transpose; whole numbers, so exactly the resize's input sums
+        blocks = (cov.counts > 0).view(torch.uint8).view(b, W // g, g, rows).sum(2, dtype=torch.float64)
+        blocks = blocks.transpose(1, 2)  # (b, rows, W / g)
         ry = self._ry64[:, cov.row0 : n_sky]
-        parts = [(ground + self._resize_blocks(ry, covered[lo : lo + _CHUNK], g)).to(torch.float32)
-                 for lo in range(0, covered.shape[0], _CHUNK)]  # fmt: skip
+        parts = [(ground + torch.matmul(ry, blocks[lo : lo + _CHUNK])).to(torch.float32)
+                 for lo in range(0, b, _CHUNK)]  # fmt: skip
         return parts[0] if len(parts) == 1 else torch.cat(parts)
 
     def views(self, sky: torch.Tensor) -> torch.Tensor:
