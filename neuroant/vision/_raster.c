@@ -52,17 +52,8 @@ typedef struct {
 static inline float min2(float a, float b) { return b < a ? b : a; }
 static inline float max2(float a, float b) { return b > a ? b : a; }
 
-/* atan2(y, x) in double, ~3e-14 relative error: rounded to float it is almost always the
- * correctly rounded float atan2. Branch-free so that the vertex loop vectorises. */
-static inline double atan2_d(double y, double x) {
-    const double ax = fabs(x), ay = fabs(y);
-    const double hi = ax > ay ? ax : ay, lo = ax > ay ? ay : ax;
-    /* Reduce to |t| <= tan(pi/8): atan(lo/hi) = pi/4 + atan((lo - hi) / (lo + hi)). */
-    const int big = lo > 0.41421356237309503 * hi;
-    const double num = big ? lo - hi : lo;
-    const double den = big ? lo + hi : (hi > 0.0 ? hi : 1.0);
-    const double t = num / den, z = t * t;
-    /* atan(t) / t on z in [0, tan(pi/8)^2]: least squares on Chebyshev nodes (error 3e-14). */
+/* atan(t) / t for z = t^2 in [0, tan(pi/8)^2]: least squares on Chebyshev nodes (error 3e-14). */
+static inline double atan_poly(double z) {
     double p = 0.03070148256052621;
     p = p * z - 0.0587719075156761;
     p = p * z + 0.07564454064121584;
@@ -72,28 +63,75 @@ static inline double atan2_d(double y, double x) {
     p = p * z + 0.19999999613239236;
     p = p * z - 0.3333333333087211;
     p = p * z + 0.9999999999999749;
-    double r = t * p + (big ? 0.25 * M_PI : 0.0);
+    return p;
+}
+
+/* |t| below which atan2_d reduces no further. */
+#define TAN_PI_8 0.41421356237309503
+
+/* atan2(y, x) in double, ~3e-14 relative error: rounded to float it is almost always the
+ * correctly rounded float atan2. Branch-free so that the vertex loop vectorises. */
+static inline double atan2_d(double y, double x) {
+    const double ax = fabs(x), ay = fabs(y);
+    const double hi = ax > ay ? ax : ay, lo = ax > ay ? ay : ax;
+    /* Reduce to |t| <= tan(pi/8): atan(lo/hi) = pi/4 + atan((lo - hi) / (lo + hi)). */
+    const int big = lo > TAN_PI_8 * hi;
+    /* num = big ? lo - hi : lo, den = big ? lo + hi : (hi > 0 ? hi : 1), exactly (lo >= +0, and
+     * hi > 0 where big), written so that the compiler does not divide once per case. */
+    const double num = lo - (big ? hi : 0.0);
+    const double den = (big ? lo : 0.0) + (hi > 0.0 ? hi : 1.0);
+    const double t = num / den;
+    double r = t * atan_poly(t * t) + (big ? 0.25 * M_PI : 0.0);
     r = ay > ax ? 0.5 * M_PI - r : r;
     r = copysign(1.0, x) < 0.0 ? M_PI - r : r; /* not signbit(): this vectorises */
     return copysign(r, y);
 }
 
+/* atan2_d(y, 1.0) for |y| <= TAN_PI_8, the same bits without its division: there lo = |y|,
+ * hi = 1, t = |y| / 1 exactly, and no branch applies; t p >= +0, so the + 0.0 and the other
+ * selects change nothing that the final copysign keeps. */
+static inline double atan_small(double y) {
+    const double t = fabs(y);
+    return copysign(t * atan_poly(t * t), y);
+}
+
+/* Vertices per block of vertex_pixels (a block with a steep vertex is redone exactly). */
+#define VBLOCK 32
+
 /* Vertex pixel coordinates for one eye position (heading 0): px columns (right), py rows
- * (down), as render.py's _triangle_stage. */
+ * (down), as render.py's _triangle_stage; az the azimuths (for heading_columns), el_tan
+ * scratch. Elevations are atan(dz / dist) = atan2_d(dz / dist, 1): most vertices (~99%)
+ * are below 22.5 deg, where atan_small gives the same bits without a division; blocks with a
+ * steeper (or NaN) one are redone with atan2_d. */
 VECTOR_CLONES
 static void vertex_pixels(const float *restrict vx, const float *restrict vy, const float *restrict vdz,
                           int64_t n_vert, float ex, float ey, const Grid *g, float *restrict px,
-                          float *restrict py) {
+                          float *restrict py, float *restrict az_out, float *restrict el_tan) {
     const float k = g->px_per_rad, neg_k = -g->px_per_rad, row_top = g->row_top;
     const float half_cols = 0.5f * (float)g->n_cols, tiny = (float)1e-12;
-    for (int64_t v = 0; v < n_vert; v++) {
-        const float dx = vx[v] - ex, dy = vy[v] - ey;
-        const float az = (float)atan2_d((double)dy, (double)dx);
-        float dist = sqrtf(dx * dx + dy * dy);
-        dist = dist > tiny ? dist : tiny;
-        const float el = (float)atan2_d((double)(vdz[v] / dist), 1.0);
-        px[v] = az * k + half_cols;
-        py[v] = el * neg_k + row_top;
+    for (int64_t v0 = 0; v0 < n_vert; v0 += VBLOCK) {
+        const int64_t v1 = n_vert - v0 > VBLOCK ? v0 + VBLOCK : n_vert;
+        int steep = 0;
+        for (int64_t v = v0; v < v1; v++) {
+            const float dx = vx[v] - ex, dy = vy[v] - ey;
+            const float az = (float)atan2_d((double)dy, (double)dx);
+            float dist = sqrtf(dx * dx + dy * dy);
+            dist = dist > tiny ? dist : tiny;
+            const float z = vdz[v] / dist;
+            steep |= !(fabs((double)z) <= TAN_PI_8);
+            const float el = (float)atan_small((double)z);
+            el_tan[v] = z;
+            az_out[v] = az;
+            px[v] = az * k + half_cols;
+            py[v] = el * neg_k + row_top;
+        }
+        if (steep) {
+            for (int64_t v = v0; v < v1; v++) {
+                if (!(fabs((double)el_tan[v]) <= TAN_PI_8)) {
+                    py[v] = (float)atan2_d((double)el_tan[v], 1.0) * neg_k + row_top;
+                }
+            }
+        }
     }
 }
 
@@ -107,21 +145,22 @@ static inline float fmod_exact(float a, float b) {
     return (float)r;
 }
 
-/* Columns relative to a heading: azimuth in [-pi, pi) exactly as torch's remainder gives it. */
+/* Columns relative to a heading from the vertex azimuths az (vertex_pixels'): azimuth in
+ * [-pi, pi) exactly as torch's remainder gives it. */
 VECTOR_CLONES
-static void heading_columns(const float *restrict vx, const float *restrict vy, int64_t n_vert, float ex,
-                            float ey, float heading, const Grid *g, float *restrict px) {
+static void heading_columns(const float *restrict az, int64_t n_vert, float heading, const Grid *g,
+                            float *restrict px) {
     const float pi = (float)M_PI, two_pi = (float)(2.0 * M_PI);
     const float k = g->px_per_rad, half_cols = 0.5f * (float)g->n_cols;
     if (fabsf(heading) < 0x1p26f) {
         for (int64_t v = 0; v < n_vert; v++) {
-            const float a = (float)atan2_d((double)(vy[v] - ey), (double)(vx[v] - ex)) - heading + pi;
+            const float a = az[v] - heading + pi;
             const float m = fmod_exact(a, two_pi);
             px[v] = ((m < 0.0f ? m + two_pi : m) - pi) * k + half_cols;
         }
     } else {
         for (int64_t v = 0; v < n_vert; v++) {
-            const float a = (float)atan2_d((double)(vy[v] - ey), (double)(vx[v] - ex)) - heading + pi;
+            const float a = az[v] - heading + pi;
             const float m = fmodf(a, two_pi);
             px[v] = ((m < 0.0f ? m + two_pi : m) - pi) * k + half_cols;
         }
@@ -319,42 +358,49 @@ static int32_t view_runs(const Tris *ts, int64_t n_tri, Pieces *pc, int32_t *dif
     return r < row_min ? r : row_min;
 }
 
-/* Counts out (n_sky, n_cols) from the row-difference array, whose rows above row_min are 0;
- * leaves the array (and its trash slots) zeroed for the next view. */
+/* Counts out (n_sky, n_cols) from the row-difference array, whose rows above row_min are 0,
+ * summed down the rows in acc (n_cols) as integers (exactly the float running sums: counts are
+ * whole numbers below 2^24); clamp: written as min(count, 1). Rows [row_first, row_min) are
+ * zeroed, rows above row_first not written. Leaves the array (and its trash slots) zeroed. */
 VECTOR_CLONES
-static void cumulative_rows(int32_t *restrict diff, int32_t row_min, int32_t n_sky, int32_t n_cols,
-                            float *restrict out) {
-    memset(out, 0, sizeof(float) * (size_t)row_min * (size_t)n_cols);
+static void cumulative_rows(int32_t *restrict diff, int32_t row_min, int32_t row_first, int32_t n_sky,
+                            int32_t n_cols, int clamp, int32_t *restrict acc, float *restrict out) {
+    memset(out + (int64_t)row_first * n_cols, 0, sizeof(float) * (size_t)(row_min - row_first) * (size_t)n_cols);
+    memset(acc, 0, sizeof(int32_t) * (size_t)n_cols);
+    const int32_t most = clamp ? 1 : INT32_MAX;
     for (int32_t r = row_min; r < n_sky; r++) {
-        const int32_t *restrict d = diff + (int64_t)r * n_cols;
+        int32_t *restrict d = diff + (int64_t)r * n_cols;
         float *restrict o = out + (int64_t)r * n_cols;
-        if (r == row_min) {
-            for (int32_t c = 0; c < n_cols; c++) o[c] = (float)d[c];
-        } else {
-            const float *restrict above = o - n_cols;
-            for (int32_t c = 0; c < n_cols; c++) o[c] = above[c] + (float)d[c];
+        for (int32_t c = 0; c < n_cols; c++) {
+            const int32_t a = acc[c] + d[c];
+            acc[c] = a;
+            d[c] = 0;
+            o[c] = (float)(a < most ? a : most);
         }
     }
-    memset(diff + (int64_t)row_min * n_cols, 0,
-           sizeof(int32_t) * ((size_t)(n_sky + 1 - row_min) * (size_t)n_cols + TRASH));
+    /* The end row of runs to the bottom, and the trash slots. */
+    memset(diff + (int64_t)n_sky * n_cols, 0, sizeof(int32_t) * ((size_t)n_cols + TRASH));
 }
 
 /* Coverage counts of views [0, n_views): counts (n_views, n_sky, n_cols) float32 (whole
- * numbers: pieces covering each pixel; rows outer), row_min (n_views,) the first row any piece
- * covers (n_sky if none). Vertices (n_vert,) relative to the eye height (x, y, dz metres);
- * tri (3, n_tri) vertex indices; view_xy (n_views, 2) metres; heading_rad (n_views,) or NULL
- * (allocentric). Returns 0, or -1 if scratch memory could not be allocated. */
+ * numbers: pieces covering each pixel; rows outer; clamp != 0: min(count, 1)), row_min
+ * (n_views,) the first row any piece covers (n_sky if none). Rows of a view above row_min
+ * rounded down to a multiple of row_align are not written. Vertices (n_vert,) relative to the
+ * eye height (x, y, dz metres); tri (3, n_tri) vertex indices; view_xy (n_views, 2) metres;
+ * heading_rad (n_views,) or NULL (allocentric). Returns 0, or -1 if scratch memory could not
+ * be allocated. */
 int neuroant_coverage(const float *vert_x, const float *vert_y, const float *vert_dz, int64_t n_vert,
                       const int32_t *tri, int64_t n_tri, const float *view_xy, const float *heading_rad,
                       int64_t n_views, int32_t n_cols, int32_t n_circle, int32_t n_sky, float px_per_rad,
-                      float row_top, float min_area_cw, float min_area_ccw, float *counts, int32_t *row_min) {
+                      float row_top, float min_area_cw, float min_area_ccw, int32_t clamp, int32_t row_align,
+                      float *counts, int32_t *row_min) {
     const Grid g = {n_cols, n_circle, n_sky, px_per_rad, row_top, min_area_cw, min_area_ccw};
     /* diff: (n_sky + 1, n_cols) row-difference array, then the trash slots. */
     const size_t n_diff = (size_t)n_cols * (size_t)(n_sky + 1) + TRASH;
     const size_t n_v = (size_t)(n_vert > 0 ? n_vert : 1), n_t = (size_t)(n_tri > 0 ? n_tri : 1);
-    float *vert = malloc(sizeof(float) * 2 * n_v);
+    float *vert = malloc(sizeof(float) * 4 * n_v);
     float *tris = malloc(sizeof(float) * 9 * n_t);
-    int32_t *runs = malloc(sizeof(int32_t) * 2 * n_t);
+    int32_t *runs = malloc(sizeof(int32_t) * (2 * n_t + (size_t)n_cols));
     int32_t *diff = calloc(n_diff, sizeof(int32_t));
     Pieces *pc = malloc(sizeof(Pieces));
     if (vert == NULL || tris == NULL || runs == NULL || diff == NULL || pc == NULL) {
@@ -365,7 +411,7 @@ int neuroant_coverage(const float *vert_x, const float *vert_y, const float *ver
         free(pc);
         return -1;
     }
-    float *px = vert, *py = vert + n_v;
+    float *px = vert, *py = vert + n_v, *az = vert + 2 * n_v, *el_tan = vert + 3 * n_v;
     Tris ts;
     for (int i = 0; i < 3; i++) {
         ts.x[i] = tris + i * n_t;
@@ -376,16 +422,20 @@ int neuroant_coverage(const float *vert_x, const float *vert_y, const float *ver
     ts.ccw = tris + 8 * n_t;
     ts.run0 = runs;
     ts.run1 = runs + n_t;
+    int32_t *acc = runs + 2 * n_t;
+    const int32_t align = row_align > 0 ? row_align : 1;
     pc->n = 0;
     for (int64_t b = 0; b < n_views; b++) {
         const float ex = view_xy[2 * b], ey = view_xy[2 * b + 1];
-        vertex_pixels(vert_x, vert_y, vert_dz, n_vert, ex, ey, &g, px, py);
-        if (heading_rad != NULL) heading_columns(vert_x, vert_y, n_vert, ex, ey, heading_rad[b], &g, px);
+        vertex_pixels(vert_x, vert_y, vert_dz, n_vert, ex, ey, &g, px, py, az, el_tan);
+        if (heading_rad != NULL) heading_columns(az, n_vert, heading_rad[b], &g, px);
         const int32_t r = triangle_stage(tri, tri + n_tri, tri + 2 * n_tri, n_tri, px, py, &g, ts.x[0], ts.x[1],
                                          ts.x[2], ts.y[0], ts.y[1], ts.y[2], ts.col0, ts.n_pieces, ts.ccw, ts.run0,
                                          ts.run1);
-        row_min[b] = view_runs(&ts, n_tri, pc, diff, &g, r);
-        cumulative_rows(diff, row_min[b], n_sky, n_cols, counts + b * (int64_t)n_sky * n_cols);
+        const int32_t first = view_runs(&ts, n_tri, pc, diff, &g, r);
+        row_min[b] = first;
+        cumulative_rows(diff, first, first - first % align, n_sky, n_cols, clamp, acc,
+                        counts + b * (int64_t)n_sky * n_cols);
     }
     free(vert);
     free(tris);

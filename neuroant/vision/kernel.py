@@ -135,7 +135,7 @@ def _load(cc: str, where: str) -> ctypes.CDLL | str:
         return f"cannot load {path}: {err}"
     f = lib.neuroant_coverage
     p, i64, i32, f32 = ctypes.c_void_p, ctypes.c_int64, ctypes.c_int32, ctypes.c_float
-    f.argtypes = [p, p, p, i64, p, i64, p, p, i64, i32, i32, i32, f32, f32, f32, f32, p, p]
+    f.argtypes = [p, p, p, i64, p, i64, p, p, i64, i32, i32, i32, f32, f32, f32, f32, i32, i32, p, p]
     f.restype = ctypes.c_int
     return lib
 
@@ -367,11 +367,11 @@ class RasterKernel:
         buckets = sorted(set(row0))
         if len(buckets) == 1:
             r = buckets[0]
-            consume(slice(lo, hi), Coverage(counts[:, r:].transpose(1, 2), r))
+            consume(slice(lo, hi), Coverage(counts[:, r:].transpose(1, 2), r, True))
             return
         for r in buckets:
             idx = torch.tensor([i for i, v in enumerate(row0) if v == r], dtype=torch.int64)
-            consume(idx + lo, Coverage(counts.index_select(0, idx)[:, r:].transpose(1, 2), r))
+            consume(idx + lo, Coverage(counts.index_select(0, idx)[:, r:].transpose(1, 2), r, True))
 
     def _run(self, xy, heading_rad, counts, row_min, lo: int, hi: int) -> int:
         """Views [lo, hi) into ``counts`` ``(hi - lo, n_sky_rows, n_cols)`` float32 (rows outer: the
@@ -396,6 +396,8 @@ class RasterKernel:
             self._row_top,
             self._min_area_cw,
             _MIN_AREA_CCW,
+            1,  # clamped: every consumer only tells covered pixels from sky
+            _ROW_BUCKET,
             counts.data_ptr(),
             row_min.data_ptr(),
         )

@@ -49,11 +49,13 @@ class Coverage(NamedTuple):
     """Coverage counts of the sky rows: ``counts[b, c, r - row0]`` = pieces covering pixel (r, c).
 
     counts: ``(B, n_cols, n_sky_rows - row0)`` float32 (whole numbers); rows above row0 are
-    uncovered in every view.
+    uncovered in every view. binary: counts are clamped to 1 already (the C kernel's: every
+    consumer only tells covered from not).
     """
 
     counts: torch.Tensor
     row0: int
+    binary: bool = False
 
 
 class Vertices(NamedTuple):

@@ -57,7 +57,8 @@ def encode_coverage(cov: Coverage, spec: PanoramaSpec, n_max: int = 16) -> torch
     n_sky, row0 = spec.n_sky_rows, cov.row0
     fourier, index, a, const_re, const_im = _coverage_tables(spec.n_rows, spec.n_circle, n_max, n_sky, row0)
     # sum_c sky e^{i m theta_c} = C [m = 0] - sum_c covered e^{i m theta_c} on the sky rows.
-    s = torch.matmul(fourier, cov.counts.clamp_max(1.0))  # (B, 2 (n_max + 1), n_sky - row0)
+    covered = cov.counts if cov.binary else cov.counts.clamp_max(1.0)
+    s = torch.matmul(fourier, covered)  # (B, 2 (n_max + 1), n_sky - row0)
     # _contract's four products and sums in one op each: p[:, i, j] = (S_cos, S_sin)[i] . (A_re, A_im)[j]
     # (the same products, each summed over the same contiguous rows: the same bits).
     b = s.shape[0]
