@@ -329,6 +329,13 @@ class RasterKernel:
         )
         self._px_per_rad = _float32(180.0 / torch.pi / spec.deg_per_px)
         self._row_top = _float32(spec.el_max_deg / spec.deg_per_px)
+        # Per-call constants, computed once: a call at batch 1 costs ~100 us of Python and torch.
+        self._n_cols, self._n_sky = spec.n_cols, spec.n_sky_rows
+        self._per_task = max(1, min(_MAX_TASK_VIEWS, _MAX_CHUNK_PIXELS // max(1, spec.n_cols * self._n_sky)))
+        self._world = (self._vx.data_ptr(), self._vy.data_ptr(), self._vdz.data_ptr(), self._vx.shape[0],
+                       self._tri.data_ptr(), self._tri.shape[1])  # fmt: skip
+        self._grid = (spec.n_cols, spec.n_circle, self._n_sky, self._px_per_rad, self._row_top, self._min_area_cw,
+                      _MIN_AREA_CCW, 1, _ROW_BUCKET)  # clamped: every consumer only tells covered from sky  # fmt: skip
 
     def run(self, xy: torch.Tensor, heading_rad: torch.Tensor | None, consume: Callable, n_threads: int) -> None:
         """Render the views and call ``consume(views, Coverage)`` on each task's coverage, in its worker.
@@ -344,60 +351,40 @@ class RasterKernel:
         xy = xy.detach().to(torch.float32).contiguous()
         if heading_rad is not None:
             heading_rad = heading_rad.detach().to(torch.float32).contiguous()
-        b, spec = xy.shape[0], self.spec
-        n_sky = spec.n_sky_rows
-        if self._tri.shape[1] == 0 or n_sky == 0 or b == 0:
-            consume(slice(0, b), Coverage(torch.zeros(b, spec.n_cols, 0), n_sky))
+        b = xy.shape[0]
+        if self._tri.shape[1] == 0 or self._n_sky == 0 or b == 0:
+            consume(slice(0, b), Coverage(torch.zeros(b, self._n_cols, 0), self._n_sky))
             return
-        per_task = max(1, min(_MAX_TASK_VIEWS, _MAX_CHUNK_PIXELS // (spec.n_cols * n_sky)))
-        n_tasks = -(-b // per_task)
+        n_tasks = -(-b // self._per_task)
         if n_threads > 1:
             n_tasks = max(n_tasks, min(b, _TASKS_PER_THREAD * n_threads))
+        if n_tasks == 1:  # the learning walks' calls (1-9 views): no task machinery
+            self._task(xy, heading_rad, 0, b, consume)
+            return
         bounds = [b * i // n_tasks for i in range(n_tasks + 1)]
         tasks = iter([functools.partial(self._task, xy, heading_rad, lo, hi, consume) for lo, hi in itertools.pairwise(bounds)])
         run_tasks(tasks, min(n_threads, n_tasks))
 
     def _task(self, xy, heading_rad, lo: int, hi: int, consume: Callable) -> None:
         """Views [lo, hi): counts into this thread's scratch, then consume them by row bucket."""
-        spec, n = self.spec, hi - lo
-        counts, row_min = _scratch(n, spec.n_sky_rows, spec.n_cols)
+        counts, row_min = _scratch(hi - lo, self._n_sky, self._n_cols)
         if self._run(xy, heading_rad, counts, row_min, lo, hi) != 0:
             raise MemoryError("neuroant.vision C kernel: out of memory for its scratch buffers")
         row0 = [r - r % _ROW_BUCKET for r in row_min.tolist()]  # rows are >= 0
-        buckets = sorted(set(row0))
-        if len(buckets) == 1:
-            r = buckets[0]
+        r = row0[0]
+        if row0.count(r) == len(row0):
             consume(slice(lo, hi), Coverage(counts[:, r:].transpose(1, 2), r, True))
             return
-        for r in buckets:
+        for r in sorted(set(row0)):
             idx = torch.tensor([i for i, v in enumerate(row0) if v == r], dtype=torch.int64)
             consume(idx + lo, Coverage(counts.index_select(0, idx)[:, r:].transpose(1, 2), r, True))
 
     def _run(self, xy, heading_rad, counts, row_min, lo: int, hi: int) -> int:
         """Views [lo, hi) into ``counts`` ``(hi - lo, n_sky_rows, n_cols)`` float32 (rows outer: the
-        kernel's cumulative sum vectorises across columns) and each view's first covered row
-        ``row_min`` ``(hi - lo,)`` int32; 0, or nonzero when out of memory (the GIL is released)."""
-        spec = self.spec
+        kernel's cumulative sum vectorises across columns; clamped to 1; rows above a view's
+        bucket not written) and each view's first covered row ``row_min`` ``(hi - lo,)`` int32; 0,
+        or nonzero when out of memory (the GIL is released)."""
         f32 = 4
-        return self._fn(
-            self._vx.data_ptr(),
-            self._vy.data_ptr(),
-            self._vdz.data_ptr(),
-            self._vx.shape[0],
-            self._tri.data_ptr(),
-            self._tri.shape[1],
-            xy.data_ptr() + 2 * f32 * lo,
-            None if heading_rad is None else heading_rad.data_ptr() + f32 * lo,
-            hi - lo,
-            spec.n_cols,
-            spec.n_circle,
-            spec.n_sky_rows,
-            self._px_per_rad,
-            self._row_top,
-            self._min_area_cw,
-            _MIN_AREA_CCW,
-            1,  # clamped: every consumer only tells covered pixels from sky
-            _ROW_BUCKET,
-            counts.data_ptr(),
-            row_min.data_ptr(),
-        )
+        heading = None if heading_rad is None else heading_rad.data_ptr() + f32 * lo
+        return self._fn(*self._world, xy.data_ptr() + 2 * f32 * lo, heading, hi - lo, *self._grid,
+                        counts.data_ptr(), row_min.data_ptr())  # fmt: skip
