@@ -132,12 +132,13 @@ class Eye:
         check_positions(xy)
         if heading_rad is not None:
             check_heading(heading_rad, xy.shape[0])
-        z = torch.empty(xy.shape[0], self.n_coefficients, dtype=torch.complex64)
+        parts = []  # (views, moments) of every part (list.append is thread-safe)
 
         def put(views, cov) -> None:
-            z[views] = encode_coverage(cov, self.spec, self.n_max)
+            parts.append((views, encode_coverage(cov, self.spec, self.n_max)))
 
         self._each_coverage(xy, None, put)
+        z = _gather(parts, xy.shape[0], self.n_coefficients)
         if heading_rad is None:
             return z
         with self._serial():
@@ -179,6 +180,16 @@ class Eye:
             raise VisionInputError(
                 f"Zernike encodings need az_fov_deg=360 (the disc wrap covers a full turn), got {self.spec.az_fov_deg}"
             )
+
+
+def _gather(parts: list, b: int, k: int) -> torch.Tensor:
+    """The (b, k) moments from ``(views, moments)`` parts: the only part itself if it holds them all."""
+    if len(parts) == 1 and isinstance(parts[0][0], slice) and parts[0][0] == slice(0, b):
+        return parts[0][1]
+    z = torch.empty(b, k, dtype=torch.complex64)
+    for views, part in parts:
+        z[views] = part
+    return z
 
 
 def _warn_far(tri: torch.Tensor) -> None:

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import functools
 import math
+from typing import NamedTuple
 
 import torch
 
@@ -54,29 +55,51 @@ def encode_sky(sky: torch.Tensor, spec: PanoramaSpec, n_max: int = 16) -> torch.
 
 def encode_coverage(cov: Coverage, spec: PanoramaSpec, n_max: int = 16) -> torch.Tensor:
     """As :func:`encode_sky`, from allocentric coverage counts (sky = no piece covers the pixel)."""
-    n_sky, row0 = spec.n_sky_rows, cov.row0
-    fourier, index, a, const_re, const_im = _coverage_tables(spec.n_rows, spec.n_circle, n_max, n_sky, row0)
+    t = _coverage_tables(spec.n_rows, spec.n_circle, n_max, spec.n_sky_rows, cov.row0)
     # sum_c sky e^{i m theta_c} = C [m = 0] - sum_c covered e^{i m theta_c} on the sky rows.
     covered = cov.counts if cov.binary else cov.counts.clamp_max(1.0)
-    s = torch.matmul(fourier, covered)  # (B, 2 (n_max + 1), n_sky - row0)
-    # _contract's four products and sums in one op each: p[:, i, j] = (S_cos, S_sin)[i] . (A_re, A_im)[j]
-    # (the same products, each summed over the same contiguous rows: the same bits).
-    b = s.shape[0]
-    p = (s.index_select(1, index).view(b, 2, 1, a.shape[1], s.shape[2]) * a).sum(4)  # (B, 2, 2, K)
-    return torch.complex(const_re - (p[:, 0, 0] - p[:, 1, 1]), const_im - (p[:, 1, 0] + p[:, 0, 1]))
+    b, k, rows = covered.shape[0], t.a.shape[0], covered.shape[2]
+    # torch.matmul(fourier, covered) is this bmm of the expanded table (the same call, fewer ops:
+    # at batch 1 a call costs 30-80 us per torch op when its code is out of cache).
+    fourier = t.expanded.get(b)
+    if fourier is None:
+        fourier = t.fourier.expand(b, -1, -1)
+        if b <= 64:
+            t.expanded[b] = fourier
+    s = torch.bmm(fourier, covered)  # (B, 2 (n_max + 1), rows)
+    # _contract's four products, each summed over the same contiguous rows (the same bits), in one
+    # op each: p[:, k, j, i] = sum_r S[row(j, i)][m_k, r] A_j[k, r], j = (re, im), rows (cos, sin)
+    # for re and (sin, cos) for im; then x - y as x + (-1) y (exactly the same).
+    p = (s.index_select(1, t.index).view(b, k, 2, 2, rows) * t.a).sum(4)
+    cos_re_sin_re, sin_im_cos_im = p.unbind(2)  # (B, K, 2) each
+    return torch.view_as_complex(t.const - torch.addcmul(cos_re_sin_re, sin_im_cos_im, t.sign))
+
+
+class _CoverageTables(NamedTuple):
+    """encode_coverage's per-(grid, first row) constants (see _coverage_tables)."""
+
+    fourier: torch.Tensor  # (2 (n_max + 1), C) cos and sin rows
+    index: torch.Tensor  # (4 K,): rows cos, sin, sin, cos of the coefficient's m
+    a: torch.Tensor  # (K, 2, 1, rows): A_re, A_im of the rows row0..n_sky
+    const: torch.Tensor  # (K, 2): the sky's (re, im) without cover
+    sign: torch.Tensor  # (2,): -1, 1
+    expanded: dict  # batch size -> fourier expanded to it
 
 
 @functools.lru_cache(maxsize=64)
-def _coverage_tables(n_rows: int, n_circle: int, n_max: int, n_sky: int, row0: int):
-    """encode_coverage's per-(grid, first row) constants: the Fourier table, the (cos, sin) row
-    index of every coefficient, A (2, K, rows) for the rows row0..n_sky, and the sky constants."""
+def _coverage_tables(n_rows: int, n_circle: int, n_max: int, n_sky: int, row0: int) -> _CoverageTables:
+    """encode_coverage's per-(grid, first row) constants: the Fourier table, the cos/sin row
+    indices of every coefficient, A for the rows row0..n_sky, and the sky constants."""
     a_re, a_im, fourier = _fast_tables(n_rows, n_circle, n_max)
     m = _orders(n_max)[1]
     full = (m == 0).to(torch.float32) * n_circle
     const_re = full * a_re[:, :n_sky].sum(1)
     const_im = full * a_im[:, :n_sky].sum(1)
-    a = torch.stack([a_re[:, row0:n_sky], a_im[:, row0:n_sky]]).contiguous()
-    return fourier, torch.cat([m, m + n_max + 1]), a, const_re, const_im
+    sin = m + n_max + 1
+    index = torch.stack([m, sin, sin, m], dim=1).reshape(-1)
+    a = torch.stack([a_re[:, row0:n_sky], a_im[:, row0:n_sky]], dim=1)[:, :, None].contiguous()
+    sign = torch.tensor([-1.0, 1.0])
+    return _CoverageTables(fourier, index, a, torch.stack([const_re, const_im], dim=1).contiguous(), sign, {})
 
 
 def _contract(s: torch.Tensor, a_re: torch.Tensor, a_im: torch.Tensor, n_max: int) -> torch.Tensor:
