@@ -342,7 +342,7 @@ class RasterKernel:
 
         ``views`` is a slice or an index tensor of the batch. The batch is cut into tasks of at
         most _MAX_TASK_VIEWS views, at least _TASKS_PER_THREAD per thread, run by the caller and
-        ``n_threads - 1`` pool workers (:func:`_run_tasks`). Each view's rows start at its first covered row rounded down
+        ``n_threads - 1`` pool workers (:func:`run_tasks`). Each view's rows start at its first covered row rounded down
         to a multiple of _ROW_BUCKET (a task's views grouped by it): encodings, whose float
         rounding depends on the number of rows, then depend neither on the other views nor on
         the tasks. ``consume`` must not keep ``Coverage.counts`` (a per-thread scratch buffer).
