@@ -387,11 +387,12 @@ static void cumulative_rows(int32_t *restrict diff, int32_t row_min, int32_t row
  * (n_views,) the first row any piece covers (n_sky if none). Rows of a view above row_min
  * rounded down to a multiple of row_align are not written. Vertices (n_vert,) relative to the
  * eye height (x, y, dz metres); tri (3, n_tri) vertex indices; view_xy (n_views, 2) metres;
- * heading_rad (n_views,) or NULL (allocentric). Returns 0, or -1 if scratch memory could not
- * be allocated. */
+ * heading_rad (n_views,) or NULL (allocentric). view_xy64, heading64: the same in double,
+ * rounded to float here (as torch's conversion rounds), used where view_xy, heading_rad are
+ * NULL. Returns 0, or -1 if scratch memory could not be allocated. */
 int neuroant_coverage(const float *vert_x, const float *vert_y, const float *vert_dz, int64_t n_vert,
                       const int32_t *tri, int64_t n_tri, const float *view_xy, const float *heading_rad,
-                      int64_t n_views, int32_t n_cols, int32_t n_circle, int32_t n_sky, float px_per_rad,
+                      const double *view_xy64, const double *heading64, int64_t n_views, int32_t n_cols, int32_t n_circle, int32_t n_sky, float px_per_rad,
                       float row_top, float min_area_cw, float min_area_ccw, int32_t clamp, int32_t row_align,
                       float *counts, int32_t *row_min) {
     const Grid g = {n_cols, n_circle, n_sky, px_per_rad, row_top, min_area_cw, min_area_ccw};
@@ -426,9 +427,11 @@ int neuroant_coverage(const float *vert_x, const float *vert_y, const float *ver
     const int32_t align = row_align > 0 ? row_align : 1;
     pc->n = 0;
     for (int64_t b = 0; b < n_views; b++) {
-        const float ex = view_xy[2 * b], ey = view_xy[2 * b + 1];
+        const float ex = view_xy != NULL ? view_xy[2 * b] : (float)view_xy64[2 * b];
+        const float ey = view_xy != NULL ? view_xy[2 * b + 1] : (float)view_xy64[2 * b + 1];
         vertex_pixels(vert_x, vert_y, vert_dz, n_vert, ex, ey, &g, px, py, az, el_tan);
         if (heading_rad != NULL) heading_columns(az, n_vert, heading_rad[b], &g, px);
+        if (heading_rad == NULL && heading64 != NULL) heading_columns(az, n_vert, (float)heading64[b], &g, px);
         const int32_t r = triangle_stage(tri, tri + n_tri, tri + 2 * n_tri, n_tri, px, py, &g, ts.x[0], ts.x[1],
                                          ts.x[2], ts.y[0], ts.y[1], ts.y[2], ts.col0, ts.n_pieces, ts.ccw, ts.run0,
                                          ts.run1);

@@ -33,13 +33,19 @@ from neuroant.vision.geometry import (
 )
 from neuroant.vision.kernel import (
     RasterKernel,
-    run_tasks,
     load_kernel,
     resolve_backend,
+    run_tasks,
     torch_serial,
     vision_threads,
 )
-from neuroant.vision.render import Stages, chunk_coverage, chunk_slices, prepare_vertices, sky_mask
+from neuroant.vision.render import (
+    Stages,
+    chunk_coverage,
+    chunk_slices,
+    prepare_vertices,
+    sky_mask,
+)
 from neuroant.vision.zernike import check_n_max, encode_coverage, zernike_orders
 
 LOG = logging.getLogger(__name__)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -71,6 +72,15 @@ class PanoramaSpec:
         return min(self.n_rows, max(0, round(self.el_max_deg / self.deg_per_px)))
 
 
+def _all_finite(x: torch.Tensor) -> bool:
+    """No NaN or inf in x (1-d or 2-d): small tensors as Python floats (no torch kernel, which
+    costs ~50 us at batch 1 when its code is out of cache), others with torch."""
+    if x.numel() <= 64:
+        values = x.tolist()
+        return all(map(math.isfinite, values if x.dim() == 1 else itertools.chain.from_iterable(values)))
+    return bool(torch.isfinite(x).all())
+
+
 def check_positions(xy: torch.Tensor, name: str = "xy") -> None:
     if not isinstance(xy, torch.Tensor):
         raise VisionInputError(f"{name} must be a torch.Tensor of shape (B, 2), got {type(xy).__name__}")
@@ -78,7 +88,7 @@ def check_positions(xy: torch.Tensor, name: str = "xy") -> None:
         raise VisionInputError(f"{name} must have shape (B, 2), got {tuple(xy.shape)}")
     if not xy.is_floating_point():
         raise VisionInputError(f"{name} must be a floating tensor, got {xy.dtype}")
-    if not bool(torch.isfinite(xy).all()):
+    if not _all_finite(xy):
         raise VisionInputError(f"{name} contains NaN or inf")
 
 
@@ -89,7 +99,7 @@ def check_heading(heading_rad: torch.Tensor, batch: int, name: str = "heading_ra
         raise VisionInputError(f"{name} must have shape ({batch},) to match xy, got {tuple(heading_rad.shape)}")
     if not heading_rad.is_floating_point():
         raise VisionInputError(f"{name} must be a floating tensor, got {heading_rad.dtype}")
-    if not bool(torch.isfinite(heading_rad).all()):
+    if not _all_finite(heading_rad):
         raise VisionInputError(f"{name} contains NaN or inf")
 
 

@@ -49,6 +49,7 @@ import warnings
 from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from typing import NamedTuple
 
 import torch
 
@@ -135,7 +136,7 @@ def _load(cc: str, where: str) -> ctypes.CDLL | str:
         return f"cannot load {path}: {err}"
     f = lib.neuroant_coverage
     p, i64, i32, f32 = ctypes.c_void_p, ctypes.c_int64, ctypes.c_int32, ctypes.c_float
-    f.argtypes = [p, p, p, i64, p, i64, p, p, i64, i32, i32, i32, f32, f32, f32, f32, i32, i32, p, p]
+    f.argtypes = [p, p, p, i64, p, i64, p, p, p, p, i64, i32, i32, i32, f32, f32, f32, f32, i32, i32, p, p]
     f.restype = ctypes.c_int
     return lib
 
@@ -259,16 +260,33 @@ def run_tasks(tasks: Iterator[Callable[[], None]], n_threads: int) -> None:
 _LOCAL = threading.local()
 
 
-def _scratch(n_views: int, n_rows: int, n_cols: int) -> tuple[torch.Tensor, torch.Tensor]:
+class _Scratch(NamedTuple):
+    counts: torch.Tensor  # (n_views, n_rows, n_cols) float32
+    row_min: torch.Tensor  # (n_views,) int32
+    rows: dict  # row0 -> counts[:, row0:].transpose(1, 2)
+
+
+def _scratch(n_views: int, n_rows: int, n_cols: int) -> _Scratch:
     """This thread's count and first-row buffers for ``n_views`` views (grown, never shrunk):
-    reused, they are not page-faulted in again for every task."""
+    reused, they are not page-faulted in again for every task; their views are made once per
+    size (a view is a torch op: ~1 us, and 20-40 us at batch 1 with its code out of cache)."""
+    key = (n_views, n_rows, n_cols)
+    views = getattr(_LOCAL, "views", None)
+    hit = views.get(key) if views is not None else None
+    if hit is not None:
+        return hit
     size = n_views * n_rows * n_cols
     counts, row_min = getattr(_LOCAL, "counts", None), getattr(_LOCAL, "row_min", None)
     if counts is None or counts.numel() < size:
         _LOCAL.counts = counts = torch.empty(size)
+        _LOCAL.views = views = {}  # the old buffer's views go with it
     if row_min is None or row_min.numel() < n_views:
         _LOCAL.row_min = row_min = torch.empty(n_views, dtype=torch.int32)
-    return counts[:size].view(n_views, n_rows, n_cols), row_min[:n_views]
+        _LOCAL.views = views = {}
+    if views is None:
+        _LOCAL.views = views = {}
+    views[key] = hit = _Scratch(counts[:size].view(n_views, n_rows, n_cols), row_min[:n_views], {})
+    return hit
 
 
 class _TorchSerial:
@@ -348,9 +366,6 @@ class RasterKernel:
         the tasks. ``consume`` must not keep ``Coverage.counts`` (a per-thread scratch buffer).
         Call it with torch at one thread (:func:`torch_serial`): workers run torch ops.
         """
-        xy = xy.detach().to(torch.float32).contiguous()
-        if heading_rad is not None:
-            heading_rad = heading_rad.detach().to(torch.float32).contiguous()
         b = xy.shape[0]
         if self._tri.shape[1] == 0 or self._n_sky == 0 or b == 0:
             consume(slice(0, b), Coverage(torch.zeros(b, self._n_cols, 0), self._n_sky))
@@ -358,33 +373,56 @@ class RasterKernel:
         n_tasks = -(-b // self._per_task)
         if n_threads > 1:
             n_tasks = max(n_tasks, min(b, _TASKS_PER_THREAD * n_threads))
-        if n_tasks == 1:  # the learning walks' calls (1-9 views): no task machinery
-            self._task(xy, heading_rad, 0, b, consume)
+        if n_tasks == 1:  # the learning walks' calls (1-9 views): no task machinery, float64 as it is
+            self._task(_kernel_input(xy), None if heading_rad is None else _kernel_input(heading_rad), 0, b, consume)
             return
+        xy = xy.detach().to(torch.float32).contiguous()  # converted once for all tasks
+        if heading_rad is not None:
+            heading_rad = heading_rad.detach().to(torch.float32).contiguous()
         bounds = [b * i // n_tasks for i in range(n_tasks + 1)]
         tasks = iter([functools.partial(self._task, xy, heading_rad, lo, hi, consume) for lo, hi in itertools.pairwise(bounds)])
         run_tasks(tasks, min(n_threads, n_tasks))
 
     def _task(self, xy, heading_rad, lo: int, hi: int, consume: Callable) -> None:
         """Views [lo, hi): counts into this thread's scratch, then consume them by row bucket."""
-        counts, row_min = _scratch(hi - lo, self._n_sky, self._n_cols)
-        if self._run(xy, heading_rad, counts, row_min, lo, hi) != 0:
+        scratch = _scratch(hi - lo, self._n_sky, self._n_cols)
+        counts = scratch.counts
+        if self._run(xy, heading_rad, counts, scratch.row_min, lo, hi) != 0:
             raise MemoryError("neuroant.vision C kernel: out of memory for its scratch buffers")
-        row0 = [r - r % _ROW_BUCKET for r in row_min.tolist()]  # rows are >= 0
+        row0 = [r - r % _ROW_BUCKET for r in scratch.row_min.tolist()]  # rows are >= 0
         r = row0[0]
         if row0.count(r) == len(row0):
-            consume(slice(lo, hi), Coverage(counts[:, r:].transpose(1, 2), r, True))
+            view = scratch.rows.get(r)
+            if view is None:
+                view = scratch.rows[r] = counts[:, r:].transpose(1, 2)
+            consume(slice(lo, hi), Coverage(view, r, True))
             return
         for r in sorted(set(row0)):
             idx = torch.tensor([i for i, v in enumerate(row0) if v == r], dtype=torch.int64)
             consume(idx + lo, Coverage(counts.index_select(0, idx)[:, r:].transpose(1, 2), r, True))
 
     def _run(self, xy, heading_rad, counts, row_min, lo: int, hi: int) -> int:
-        """Views [lo, hi) into ``counts`` ``(hi - lo, n_sky_rows, n_cols)`` float32 (rows outer: the
-        kernel's cumulative sum vectorises across columns; clamped to 1; rows above a view's
-        bucket not written) and each view's first covered row ``row_min`` ``(hi - lo,)`` int32; 0,
-        or nonzero when out of memory (the GIL is released)."""
-        f32 = 4
-        heading = None if heading_rad is None else heading_rad.data_ptr() + f32 * lo
-        return self._fn(*self._world, xy.data_ptr() + 2 * f32 * lo, heading, hi - lo, *self._grid,
+        """Views [lo, hi) of contiguous float32 or float64 ``xy`` (and ``heading_rad``) into
+        ``counts`` ``(hi - lo, n_sky_rows, n_cols)`` float32 (rows outer: the kernel's cumulative
+        sum vectorises across columns; clamped to 1; rows above a view's bucket not written) and
+        each view's first covered row ``row_min`` ``(hi - lo,)`` int32; 0, or nonzero when out of
+        memory (the GIL is released)."""
+        size = xy.element_size()
+        xy_ptr = xy.data_ptr() + 2 * size * lo
+        xy_args = (xy_ptr, None) if size == 4 else (None, xy_ptr)
+        if heading_rad is None:
+            heading_args = (None, None)
+        else:
+            h_size = heading_rad.element_size()
+            h_ptr = heading_rad.data_ptr() + h_size * lo
+            heading_args = (h_ptr, None) if h_size == 4 else (None, h_ptr)
+        return self._fn(*self._world, xy_args[0], heading_args[0], xy_args[1], heading_args[1], hi - lo, *self._grid,
                         counts.data_ptr(), row_min.data_ptr())  # fmt: skip
+
+
+def _kernel_input(x: torch.Tensor) -> torch.Tensor:
+    """x as the kernel reads it: float64 or float32 and contiguous, without a copy where it is
+    (the kernel rounds float64 to float32 as torch's conversion does)."""
+    if x.dtype not in (torch.float64, torch.float32):
+        x = x.detach().to(torch.float32)
+    return x if x.is_contiguous() else x.contiguous()
