@@ -53,35 +53,49 @@ def encode_sky(sky: torch.Tensor, spec: PanoramaSpec, n_max: int = 16) -> torch.
     return _contract(s, a_re, a_im, n_max)
 
 
+#: Batches up to this size take encode_coverage's path with the fewest torch ops (at batch 1 an
+#: op costs 30-80 us when its code is out of cache), larger ones the one with the least memory
+#: traffic (4 us/view less at 32 views). Both give the same bits.
+_FEW_VIEWS = 8
+
+
 def encode_coverage(cov: Coverage, spec: PanoramaSpec, n_max: int = 16) -> torch.Tensor:
     """As :func:`encode_sky`, from allocentric coverage counts (sky = no piece covers the pixel)."""
     t = _coverage_tables(spec.n_rows, spec.n_circle, n_max, spec.n_sky_rows, cov.row0)
     # sum_c sky e^{i m theta_c} = C [m = 0] - sum_c covered e^{i m theta_c} on the sky rows.
     covered = cov.counts if cov.binary else cov.counts.clamp_max(1.0)
-    b, k, rows = covered.shape[0], t.a.shape[0], covered.shape[2]
-    # torch.matmul(fourier, covered) is this bmm of the expanded table (the same call, fewer ops:
-    # at batch 1 a call costs 30-80 us per torch op when its code is out of cache).
+    b, k, rows = covered.shape[0], t.const.shape[0], covered.shape[2]
+    # torch.matmul(fourier, covered) runs this bmm of the expanded table (the same call, fewer ops).
     fourier = t.expanded.get(b)
     if fourier is None:
         fourier = t.fourier.expand(b, -1, -1)
         if b <= 64:
             t.expanded[b] = fourier
     s = torch.bmm(fourier, covered)  # (B, 2 (n_max + 1), rows)
-    # _contract's four products, each summed over the same contiguous rows (the same bits), in one
-    # op each: p[:, k, j, i] = sum_r S[row(j, i)][m_k, r] A_j[k, r], j = (re, im), rows (cos, sin)
-    # for re and (sin, cos) for im; then x - y as x + (-1) y (exactly the same).
-    p = (s.index_select(1, t.index).view(b, k, 2, 2, rows) * t.a).sum(4)
-    cos_re_sin_re, sin_im_cos_im = p.unbind(2)  # (B, K, 2) each
-    return torch.view_as_complex(t.const - torch.addcmul(cos_re_sin_re, sin_im_cos_im, t.sign))
+    # _contract's four products p_ij = (S_cos, S_sin)[i] . (A_re, A_im)[j], each summed over the
+    # same contiguous rows in one op (the same bits), then Z = C - (p00 - p11, p10 + p01).
+    if b > _FEW_VIEWS:
+        p = (s.index_select(1, t.index).view(b, 2, 1, k, rows) * t.a).sum(4)  # (B, 2, 2, K)
+        p00, p01, p10, p11 = p.view(b, 4, k).unbind(1)
+        return torch.complex(t.const_re - (p00 - p11), t.const_im - (p10 + p01))
+    # Few views: rows (cos, sin) with A_re and (sin, cos) with A_im give q = ((p00, p10), (p11, p01))
+    # per coefficient, and x - y is x + (-1) y exactly: 4 ops after the product instead of 7.
+    q = (s.index_select(1, t.index4).view(b, k, 2, 2, rows) * t.a4).sum(4)  # (B, K, 2, 2)
+    x, y = q.unbind(2)
+    return torch.view_as_complex(t.const - torch.addcmul(x, y, t.sign))
 
 
 class _CoverageTables(NamedTuple):
     """encode_coverage's per-(grid, first row) constants (see _coverage_tables)."""
 
-    fourier: torch.Tensor  # (2 (n_max + 1), C) cos and sin rows
-    index: torch.Tensor  # (4 K,): rows cos, sin, sin, cos of the coefficient's m
-    a: torch.Tensor  # (K, 2, 1, rows): A_re, A_im of the rows row0..n_sky
-    const: torch.Tensor  # (K, 2): the sky's (re, im) without cover
+    fourier: torch.Tensor  # (2 (n_max + 1), C): cos rows, then sin rows
+    index: torch.Tensor  # (2 K,): the cos, then the sin row of each coefficient's m
+    a: torch.Tensor  # (2, K, rows): A_re, A_im of the rows row0..n_sky
+    const_re: torch.Tensor  # (K,): the sky without cover
+    const_im: torch.Tensor
+    index4: torch.Tensor  # (4 K,): rows cos, sin, sin, cos of each coefficient
+    a4: torch.Tensor  # (K, 2, 1, rows): A_re, A_im
+    const: torch.Tensor  # (K, 2): const_re, const_im
     sign: torch.Tensor  # (2,): -1, 1
     expanded: dict  # batch size -> fourier expanded to it
 
@@ -96,10 +110,12 @@ def _coverage_tables(n_rows: int, n_circle: int, n_max: int, n_sky: int, row0: i
     const_re = full * a_re[:, :n_sky].sum(1)
     const_im = full * a_im[:, :n_sky].sum(1)
     sin = m + n_max + 1
-    index = torch.stack([m, sin, sin, m], dim=1).reshape(-1)
-    a = torch.stack([a_re[:, row0:n_sky], a_im[:, row0:n_sky]], dim=1)[:, :, None].contiguous()
-    sign = torch.tensor([-1.0, 1.0])
-    return _CoverageTables(fourier, index, a, torch.stack([const_re, const_im], dim=1).contiguous(), sign, {})
+    a = torch.stack([a_re[:, row0:n_sky], a_im[:, row0:n_sky]])
+    return _CoverageTables(
+        fourier, torch.cat([m, sin]), a.contiguous(), const_re, const_im,
+        torch.stack([m, sin, sin, m], dim=1).reshape(-1), a.transpose(0, 1)[:, :, None].contiguous(),
+        torch.stack([const_re, const_im], dim=1).contiguous(), torch.tensor([-1.0, 1.0]), {},
+    )  # fmt: skip
 
 
 def _contract(s: torch.Tensor, a_re: torch.Tensor, a_im: torch.Tensor, n_max: int) -> torch.Tensor:
