@@ -37,6 +37,13 @@
 #define VECTOR_CLONES
 #endif
 
+/* Inlined into the vectorised loops even where called twice (else they do not vectorise). */
+#if defined(__GNUC__)
+#define ALWAYS_INLINE inline __attribute__((always_inline))
+#else
+#define ALWAYS_INLINE inline
+#endif
+
 /* Pieces per block: a block (~22 KB) stays in L1. */
 #define BLOCK 512
 
@@ -169,9 +176,10 @@ static void heading_columns(const float *restrict az, int64_t n_vert, float head
 
 /* A run [start, end) of rows in unwrapped column c (an integer at most half a turn outside
  * one) as its two difference-array indices. Branch-free: a run that is empty, not live or
- * outside a partial field of view goes to trash slot `slot`. Updates the first row covered. */
-static inline void run_index(const Grid *g, float c, float start, float end, int live, int32_t slot, int32_t *i0,
-                             int32_t *i1, int32_t *row_min) {
+ * outside a partial field of view goes to trash slot `slot`. Returns its first row (n_sky for
+ * trash): callers take the min as a plain reduction, which vectorises. */
+static ALWAYS_INLINE int32_t run_index(const Grid *g, float c, float start, float end, int live, int32_t slot,
+                                       int32_t *i0, int32_t *i1) {
     const float n_sky = (float)g->n_sky, circle = (float)g->n_circle;
     start = min2(max2(start, 0.0f), n_sky);
     end = min2(max2(end, 0.0f), n_sky);
@@ -183,9 +191,10 @@ static inline void run_index(const Grid *g, float c, float start, float end, int
     const int32_t r0 = (int32_t)start, r1 = (int32_t)end, trash = (g->n_sky + 1) * g->n_cols + slot;
     *i0 = ok ? r0 * g->n_cols + col : trash;
     *i1 = ok ? r1 * g->n_cols + col : trash;
-    const int32_t first = ok ? r0 : g->n_sky;
-    *row_min = first < *row_min ? first : *row_min; /* a plain min: vectorises as a reduction */
+    return ok ? r0 : g->n_sky;
 }
+
+static inline int32_t min_i32(int32_t a, int32_t b) { return b < a ? b : a; }
 
 /* Per-triangle geometry (render.py's _triangle_stage), branch-free (outputs are separate
  * restrict arrays so that the loop vectorises): the vertices in pixels (x unwrapped past one
@@ -231,30 +240,45 @@ static int32_t triangle_stage(const int32_t *restrict i0, const int32_t *restric
         o_col0[t] = col0;
         o_pieces[t] = visible & !one_px ? n_span : 0.0f;
         o_ccw[t] = clockwise ? 0.0f : 1.0f;
-        run_index(g, col0, row_first, row_first + 1.0f, visible & one_px & covered, (int32_t)(t % TRASH), &o_run0[t],
-                  &o_run1[t], &row_min);
+        row_min = min_i32(row_min, run_index(g, col0, row_first, row_first + 1.0f, visible & one_px & covered,
+                                             (int32_t)(t % TRASH), &o_run0[t], &o_run1[t]));
     }
     return row_min;
 }
 
-/* Edge (xa, ya) -> (xb, yb) clipped to column [c, c1]: x range [xl, xr], a miss if xr < xl (then
- * it does not bound the piece, and its clipped width is 0). Updates the piece's extent. */
-static inline void clip_edge(float xa, float ya, float xb, float yb, float c, float c1, float *e_lo, float *e_hi,
-                             float *sw, float *lo, float *hi) {
+/* An edge (xa, ya) -> (xb, yb): what its clip to any column needs (the same for all columns). */
+typedef struct {
+    float xa, ya, xmin, xmax, slope, sign;
+} Edge;
+
+static ALWAYS_INLINE Edge edge_setup(float xa, float ya, float xb, float yb) {
     const float ex = xb - xa, s = (yb - ya) / ex;
-    const float slope = fabsf(s) <= FLT_MAX ? s : 0.0f; /* vertical: 0, as torch's nan_to_num */
-    const float xl = max2(min2(xa, xb), c), xr = min2(max2(xa, xb), c1), d = xr - xl;
-    const float yl = (xl - xa) * slope + ya, yr = (xr - xa) * slope + ya;
+    Edge e;
+    e.xa = xa;
+    e.ya = ya;
+    e.xmin = min2(xa, xb);
+    e.xmax = max2(xa, xb);
+    e.slope = fabsf(s) <= FLT_MAX ? s : 0.0f; /* vertical: 0, as torch's nan_to_num */
+    e.sign = ex > 0.0f ? 1.0f : (ex < 0.0f ? -1.0f : 0.0f);
+    return e;
+}
+
+/* Edge e clipped to column [c, c1]: x range [xl, xr], a miss if xr < xl (then it does not bound
+ * the piece, and its clipped width is 0). Updates the piece's extent. */
+static ALWAYS_INLINE void clip_edge(const Edge *e, float c, float c1, float *e_lo, float *e_hi, float *sw, float *lo,
+                             float *hi) {
+    const float xl = max2(e->xmin, c), xr = min2(e->xmax, c1), d = xr - xl;
+    const float yl = (xl - e->xa) * e->slope + e->ya, yr = (xr - e->xa) * e->slope + e->ya;
     *e_lo = min2(yl, yr);
     *e_hi = max2(yl, yr);
-    *sw = (ex > 0.0f ? 1.0f : (ex < 0.0f ? -1.0f : 0.0f)) * max2(d, 0.0f);
+    *sw = e->sign * max2(d, 0.0f);
     *lo = min2(*lo, d >= 0.0f ? *e_lo : INFINITY);
     *hi = max2(*hi, d >= 0.0f ? *e_hi : -INFINITY);
 }
 
 /* An edge's parts of the area above y = cut_top and below y = cut_bottom: the piece's are
  * |sum_edges sw mean((Y - y)^+)| (below: (y - Y)^+). */
-static inline void edge_areas(float e_lo, float e_hi, float sw, float cut_top, float cut_bottom, float *top,
+static ALWAYS_INLINE void edge_areas(float e_lo, float e_hi, float sw, float cut_top, float cut_bottom, float *top,
                               float *bottom) {
     const float inv = (1.0f / max2(e_hi - e_lo, (float)1e-12)) * 0.5f;
     const float qt = min2(max2(e_lo, cut_top), e_hi) - e_lo;
@@ -263,35 +287,76 @@ static inline void edge_areas(float e_lo, float e_hi, float sw, float cut_top, f
     *bottom += (qb * qb * inv + max2(e_lo - cut_bottom, 0.0f)) * sw;
 }
 
-/* Runs of pieces p < n (render.py's _piece_rows, _end_areas), branch-free so that the loop
- * vectorises: triangle (x, y)[0..2][p] in column col + k, live if n_cols_left[p] > k; the
- * run's difference-array indices out. Returns the first row covered. */
+/* The rows [*s, *e) of the piece of the triangle with edges e in column [c, c + 1]
+ * (render.py's _piece_rows, _end_areas). */
+static ALWAYS_INLINE void piece_rows(Edge e0, Edge e1, Edge e2, float c, int is_ccw, float min_area_ccw, float *s,
+                              float *e_out) {
+    const float c1 = c + 1.0f;
+    float lo0, hi0, sw0, lo1, hi1, sw1, lo2, hi2, sw2, lo = INFINITY, hi = -INFINITY;
+    clip_edge(&e0, c, c1, &lo0, &hi0, &sw0, &lo, &hi);
+    clip_edge(&e1, c, c1, &lo1, &hi1, &sw1, &lo, &hi);
+    clip_edge(&e2, c, c1, &lo2, &hi2, &sw2, &lo, &hi);
+    const float start = floorf(lo), end = ceilf(hi);
+    /* Counter-clockwise pieces keep an end row only with >= min_area_ccw of it. */
+    const float cut_top = start + 1.0f, cut_bottom = end - 1.0f;
+    float top = 0.0f, bottom = 0.0f;
+    edge_areas(lo0, hi0, sw0, cut_top, cut_bottom, &top, &bottom);
+    edge_areas(lo1, hi1, sw1, cut_top, cut_bottom, &top, &bottom);
+    edge_areas(lo2, hi2, sw2, cut_top, cut_bottom, &top, &bottom);
+    *s = start + (is_ccw & (fabsf(top) < min_area_ccw) ? 1.0f : 0.0f);
+    *e_out = end - (is_ccw & (fabsf(bottom) < min_area_ccw) ? 1.0f : 0.0f);
+}
+
+/* Runs of pieces p < n, branch-free so that the loop vectorises: triangle (x, y)[0..2][p] in
+ * column col[p]; the run's difference-array indices out. Returns the first row covered. */
 VECTOR_CLONES
 static int32_t piece_runs(const float *restrict x0, const float *restrict x1, const float *restrict x2,
                           const float *restrict y0, const float *restrict y1, const float *restrict y2,
-                          const float *restrict col, const float *restrict ccw, const float *restrict n_cols_left,
-                          float k, int64_t n, const Grid *g, int32_t *restrict out_i0, int32_t *restrict out_i1) {
-    const float min_area_ccw = g->min_area_ccw;
+                          const float *restrict col, const float *restrict ccw, int64_t n, const Grid *g,
+                          int32_t *restrict out_i0, int32_t *restrict out_i1) {
     int32_t row_min = g->n_sky;
     for (int64_t p = 0; p < n; p++) {
-        const float c = col[p] + k, c1 = c + 1.0f;
-        float lo0, hi0, sw0, lo1, hi1, sw1, lo2, hi2, sw2, lo = INFINITY, hi = -INFINITY;
-        clip_edge(x0[p], y0[p], x1[p], y1[p], c, c1, &lo0, &hi0, &sw0, &lo, &hi);
-        clip_edge(x1[p], y1[p], x2[p], y2[p], c, c1, &lo1, &hi1, &sw1, &lo, &hi);
-        clip_edge(x2[p], y2[p], x0[p], y0[p], c, c1, &lo2, &hi2, &sw2, &lo, &hi);
-        const float start = floorf(lo), end = ceilf(hi);
-        /* Counter-clockwise pieces keep an end row only with >= min_area_ccw of it. */
-        const float cut_top = start + 1.0f, cut_bottom = end - 1.0f;
-        float top = 0.0f, bottom = 0.0f;
-        edge_areas(lo0, hi0, sw0, cut_top, cut_bottom, &top, &bottom);
-        edge_areas(lo1, hi1, sw1, cut_top, cut_bottom, &top, &bottom);
-        edge_areas(lo2, hi2, sw2, cut_top, cut_bottom, &top, &bottom);
-        const int is_ccw = ccw[p] > 0.0f;
-        const float s = start + (is_ccw & (fabsf(top) < min_area_ccw) ? 1.0f : 0.0f);
-        const float e = end - (is_ccw & (fabsf(bottom) < min_area_ccw) ? 1.0f : 0.0f);
-        run_index(g, c, s, e, n_cols_left[p] > k, (int32_t)(p % TRASH), &out_i0[p], &out_i1[p], &row_min);
+        const Edge e0 = edge_setup(x0[p], y0[p], x1[p], y1[p]), e1 = edge_setup(x1[p], y1[p], x2[p], y2[p]);
+        const Edge e2 = edge_setup(x2[p], y2[p], x0[p], y0[p]);
+        const float c = col[p] + 0.0f; /* as column k + 0 of a triangle: -0 becomes +0 */
+        float s, e_end;
+        piece_rows(e0, e1, e2, c, ccw[p] > 0.0f, g->min_area_ccw, &s, &e_end);
+        row_min = min_i32(row_min, run_index(g, c, s, e_end, 1, (int32_t)(p % TRASH), &out_i0[p], &out_i1[p]));
     }
     return row_min;
+}
+
+/* The pieces in the first two columns of every triangle t < n (most triangles with pieces span
+ * one or two: World.mat 844 and 1340 of 3176 per view, 64 more), from its edges set up once;
+ * live where it has that many pieces. Column 0's run replaces the one-pixel run in run0, run1
+ * where the triangle has pieces (else it keeps it: a triangle is one or the other), column 1's
+ * goes to run2, run3. Branch-free (vectorises). Returns the first row covered. */
+VECTOR_CLONES
+static int32_t first_pieces(const float *restrict x0, const float *restrict x1, const float *restrict x2,
+                            const float *restrict y0, const float *restrict y1, const float *restrict y2,
+                            const float *restrict col0, const float *restrict ccw, const float *restrict n_pieces,
+                            const int32_t *restrict one_px0, const int32_t *restrict one_px1, int64_t n,
+                            const Grid *g, int32_t *restrict run0, int32_t *restrict run1, int32_t *restrict run2,
+                            int32_t *restrict run3) {
+    int32_t row_min0 = g->n_sky, row_min1 = g->n_sky; /* one reduction per piece: else no vectorising */
+    for (int64_t t = 0; t < n; t++) {
+        const Edge e0 = edge_setup(x0[t], y0[t], x1[t], y1[t]), e1 = edge_setup(x1[t], y1[t], x2[t], y2[t]);
+        const Edge e2 = edge_setup(x2[t], y2[t], x0[t], y0[t]);
+        const int is_ccw = ccw[t] > 0.0f, slot = (int32_t)(t % TRASH);
+        const float c = col0[t] + 0.0f, c1 = col0[t] + 1.0f; /* + 0: -0 becomes +0, as it always did */
+        float s0, end0, s1, end1;
+        int32_t i0, i1;
+        /* Column 0 as if live, then the one-pixel run where it is not (selects, no branch). */
+        piece_rows(e0, e1, e2, c, is_ccw, g->min_area_ccw, &s0, &end0);
+        const int32_t first0 = run_index(g, c, s0, end0, 1, slot, &i0, &i1);
+        const int has = n_pieces[t] > 0.0f;
+        run0[t] = has ? i0 : one_px0[t];
+        run1[t] = has ? i1 : one_px1[t];
+        row_min0 = min_i32(row_min0, has ? first0 : g->n_sky);
+        piece_rows(e0, e1, e2, c1, is_ccw, g->min_area_ccw, &s1, &end1);
+        row_min1 = min_i32(row_min1, run_index(g, c1, s1, end1, n_pieces[t] > 1.0f, slot, &run2[t], &run3[t]));
+    }
+    return row_min0 < row_min1 ? row_min0 : row_min1;
 }
 
 /* Adds runs to the row-difference array (scattered: stays scalar). */
@@ -302,16 +367,27 @@ static void scatter(int32_t *restrict diff, const int32_t *restrict i0, const in
     }
 }
 
+/* scatter of two sets of runs at once. */
+static void scatter2(int32_t *restrict diff, const int32_t *restrict i0, const int32_t *restrict i1,
+                     const int32_t *restrict i2, const int32_t *restrict i3, int64_t n) {
+    for (int64_t p = 0; p < n; p++) {
+        diff[i0[p]] += 1;
+        diff[i1[p]] -= 1;
+        diff[i2[p]] += 1;
+        diff[i3[p]] -= 1;
+    }
+}
+
 /* A block of further pieces: triangles spanning several columns, from their third on. */
 typedef struct {
-    float x[3][BLOCK], y[3][BLOCK], col[BLOCK], ccw[BLOCK], live[BLOCK];
+    float x[3][BLOCK], y[3][BLOCK], col[BLOCK], ccw[BLOCK];
     int32_t i0[BLOCK], i1[BLOCK];
     int64_t n;
 } Pieces;
 
 static int32_t flush(Pieces *pc, int32_t *diff, const Grid *g) {
     const int32_t row_min = piece_runs(pc->x[0], pc->x[1], pc->x[2], pc->y[0], pc->y[1], pc->y[2], pc->col,
-                                       pc->ccw, pc->live, 0.0f, pc->n, g, pc->i0, pc->i1);
+                                       pc->ccw, pc->n, g, pc->i0, pc->i1);
     scatter(diff, pc->i0, pc->i1, pc->n);
     pc->n = 0;
     return row_min;
@@ -320,22 +396,17 @@ static int32_t flush(Pieces *pc, int32_t *diff, const Grid *g) {
 /* Per-triangle arrays (T,) each, see triangle_stage. */
 typedef struct {
     float *x[3], *y[3], *col0, *n_pieces, *ccw;
-    int32_t *run0, *run1;
+    int32_t *one_px0, *one_px1, *run0, *run1, *run2, *run3;
 } Tris;
 
 /* All runs of one view into diff; returns the first row covered (n_sky if none). */
 static int32_t view_runs(const Tris *ts, int64_t n_tri, Pieces *pc, int32_t *diff, const Grid *g,
                          int32_t row_min) {
-    scatter(diff, ts->run0, ts->run1, n_tri); /* one-pixel triangles */
-    /* Most triangles with pieces span 1 or 2 columns (World.mat: 844 and 1340 of 3176 per
-     * view, 64 more): those columns straight from the per-triangle arrays, computed for all
-     * triangles and live where they have that many pieces. */
-    for (int k = 0; k < 2; k++) {
-        const int32_t r = piece_runs(ts->x[0], ts->x[1], ts->x[2], ts->y[0], ts->y[1], ts->y[2], ts->col0, ts->ccw,
-                                     ts->n_pieces, (float)k, n_tri, g, ts->run0, ts->run1);
-        row_min = r < row_min ? r : row_min;
-        scatter(diff, ts->run0, ts->run1, n_tri);
-    }
+    const int32_t r = first_pieces(ts->x[0], ts->x[1], ts->x[2], ts->y[0], ts->y[1], ts->y[2], ts->col0, ts->ccw,
+                                   ts->n_pieces, ts->one_px0, ts->one_px1, n_tri, g, ts->run0, ts->run1, ts->run2,
+                                   ts->run3);
+    row_min = r < row_min ? r : row_min;
+    scatter2(diff, ts->run0, ts->run1, ts->run2, ts->run3, n_tri);
     /* Further columns, gathered into blocks. */
     for (int64_t t = 0; t < n_tri; t++) {
         const int32_t n = (int32_t)ts->n_pieces[t];
@@ -347,15 +418,14 @@ static int32_t view_runs(const Tris *ts, int64_t n_tri, Pieces *pc, int32_t *dif
             }
             pc->col[p] = ts->col0[t] + (float)k;
             pc->ccw[p] = ts->ccw[t];
-            pc->live[p] = 1.0f;
             if (pc->n == BLOCK) {
-                const int32_t r = flush(pc, diff, g);
-                row_min = r < row_min ? r : row_min;
+                const int32_t f = flush(pc, diff, g);
+                row_min = f < row_min ? f : row_min;
             }
         }
     }
-    const int32_t r = flush(pc, diff, g);
-    return r < row_min ? r : row_min;
+    const int32_t last = flush(pc, diff, g);
+    return last < row_min ? last : row_min;
 }
 
 /* Counts out (n_sky, n_cols) from the row-difference array, whose rows above row_min are 0,
@@ -401,7 +471,7 @@ int neuroant_coverage(const float *vert_x, const float *vert_y, const float *ver
     const size_t n_v = (size_t)(n_vert > 0 ? n_vert : 1), n_t = (size_t)(n_tri > 0 ? n_tri : 1);
     float *vert = malloc(sizeof(float) * 4 * n_v);
     float *tris = malloc(sizeof(float) * 9 * n_t);
-    int32_t *runs = malloc(sizeof(int32_t) * (2 * n_t + (size_t)n_cols));
+    int32_t *runs = malloc(sizeof(int32_t) * (6 * n_t + (size_t)n_cols));
     int32_t *diff = calloc(n_diff, sizeof(int32_t));
     Pieces *pc = malloc(sizeof(Pieces));
     if (vert == NULL || tris == NULL || runs == NULL || diff == NULL || pc == NULL) {
@@ -421,9 +491,13 @@ int neuroant_coverage(const float *vert_x, const float *vert_y, const float *ver
     ts.col0 = tris + 6 * n_t;
     ts.n_pieces = tris + 7 * n_t;
     ts.ccw = tris + 8 * n_t;
-    ts.run0 = runs;
-    ts.run1 = runs + n_t;
-    int32_t *acc = runs + 2 * n_t;
+    ts.one_px0 = runs;
+    ts.one_px1 = runs + n_t;
+    ts.run0 = runs + 2 * n_t;
+    ts.run1 = runs + 3 * n_t;
+    ts.run2 = runs + 4 * n_t;
+    ts.run3 = runs + 5 * n_t;
+    int32_t *acc = runs + 6 * n_t;
     const int32_t align = row_align > 0 ? row_align : 1;
     pc->n = 0;
     for (int64_t b = 0; b < n_views; b++) {
@@ -433,8 +507,8 @@ int neuroant_coverage(const float *vert_x, const float *vert_y, const float *ver
         if (heading_rad != NULL) heading_columns(az, n_vert, heading_rad[b], &g, px);
         if (heading_rad == NULL && heading64 != NULL) heading_columns(az, n_vert, (float)heading64[b], &g, px);
         const int32_t r = triangle_stage(tri, tri + n_tri, tri + 2 * n_tri, n_tri, px, py, &g, ts.x[0], ts.x[1],
-                                         ts.x[2], ts.y[0], ts.y[1], ts.y[2], ts.col0, ts.n_pieces, ts.ccw, ts.run0,
-                                         ts.run1);
+                                         ts.x[2], ts.y[0], ts.y[1], ts.y[2], ts.col0, ts.n_pieces, ts.ccw, ts.one_px0,
+                                         ts.one_px1);
         const int32_t first = view_runs(&ts, n_tri, pc, diff, &g, r);
         row_min[b] = first;
         cumulative_rows(diff, first, first - first % align, n_sky, n_cols, clamp, acc,
