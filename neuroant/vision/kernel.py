@@ -338,9 +338,16 @@ class RasterKernel:
         xyz = torch.stack([verts.x.T, verts.y.T, verts.dz.T], dim=2).reshape(-1, 3).contiguous()
         # Unique by bit pattern (not value: -0.0 and 0.0 may give different atan2).
         bits, inverse = torch.unique(xyz.view(torch.int32), dim=0, return_inverse=True)
-        unique = bits.view(torch.float32)
+        # Numbered in order of first use by the triangles: the triangle stage's per-vertex reads
+        # then walk the vertex arrays nearly in order (any numbering gives the same results).
+        first = torch.full((bits.shape[0],), inverse.numel(), dtype=torch.int64)
+        first.scatter_reduce_(0, inverse, torch.arange(inverse.numel()), reduce="amin")
+        order = torch.argsort(first)
+        rank = torch.empty_like(order)
+        rank[order] = torch.arange(order.numel())
+        unique = bits[order].view(torch.float32)
         self._vx, self._vy, self._vdz = (unique[:, i].contiguous() for i in range(3))
-        self._tri = inverse.to(torch.int32).reshape(-1, 3).T.contiguous()  # (3, T) vertex-major
+        self._tri = rank[inverse].to(torch.int32).reshape(-1, 3).T.contiguous()  # (3, T) vertex-major
         # The torch path's constants, rounded to float32 as its tensor ops round them.
         self._min_area_cw = float(
             torch.ones((), dtype=torch.float32) * (_MIN_AREA_CW - _MIN_AREA_CCW) + _MIN_AREA_CCW
