@@ -110,7 +110,9 @@ class WorldView:
         bandwidth in the hot loops, which convert to the mushroom body's dtype anyway.
         """
         shape = xy_m.shape[:-1]
-        flat = xy_m.reshape(-1, 2).to(torch.float64)
+        flat = xy_m if xy_m.dim() == 2 else xy_m.reshape(-1, 2)  # the walks' (N, 2): no op (each costs us)
+        if flat.dtype != torch.float64:
+            flat = flat.to(torch.float64)
         if flat.shape[0] == 0:
             return torch.zeros(*shape, 81, dtype=torch.float32)
         flat = self._unrotate(flat)
@@ -121,4 +123,6 @@ class WorldView:
             amp = self._grid(flat)
         else:
             amp = self._vision.amplitudes(flat)
-        return amp.to(torch.float32).reshape(*shape, -1)
+        if amp.dtype != torch.float32:
+            amp = amp.to(torch.float32)
+        return amp if xy_m.dim() == 2 else amp.reshape(*shape, -1)
