@@ -8,9 +8,10 @@
  *
  * Per view, in loops the compiler vectorises: vertex angles (over unique vertices), per-triangle
  * geometry, and the row range of each (triangle, column) piece as two indices into a
- * row-difference array (the first two columns of every triangle straight from the per-triangle
- * arrays, further ones gathered into blocks); a scalar loop scatters the runs, a cumulative sum
- * over rows gives the counts.
+ * row-difference array (the first two columns of every triangle in one loop over the
+ * per-triangle arrays, further ones gathered into blocks); a scalar loop scatters the runs, a
+ * cumulative sum over rows gives the counts. Restructuring a loop, check that it still
+ * vectorises (gcc -fopt-info-vec): one that does not runs ~5x slower.
  *
  * Plain C99, no Python headers. One call renders a range of views; disjoint ranges may run on
  * concurrent threads (scratch is allocated per call, nothing is shared but the inputs).
@@ -40,7 +41,8 @@
 /* Inlined into the vectorised loops even where called twice (else they do not vectorise). */
 #if defined(__GNUC__)
 #define ALWAYS_INLINE inline __attribute__((always_inline))
-#else
+#endif
+#ifndef ALWAYS_INLINE
 #define ALWAYS_INLINE inline
 #endif
 
@@ -253,20 +255,14 @@ typedef struct {
 
 static ALWAYS_INLINE Edge edge_setup(float xa, float ya, float xb, float yb) {
     const float ex = xb - xa, s = (yb - ya) / ex;
-    Edge e;
-    e.xa = xa;
-    e.ya = ya;
-    e.xmin = min2(xa, xb);
-    e.xmax = max2(xa, xb);
-    e.slope = fabsf(s) <= FLT_MAX ? s : 0.0f; /* vertical: 0, as torch's nan_to_num */
-    e.sign = ex > 0.0f ? 1.0f : (ex < 0.0f ? -1.0f : 0.0f);
-    return e;
+    const float slope = fabsf(s) <= FLT_MAX ? s : 0.0f; /* vertical: 0, as torch's nan_to_num */
+    return (Edge){xa, ya, min2(xa, xb), max2(xa, xb), slope, ex > 0.0f ? 1.0f : (ex < 0.0f ? -1.0f : 0.0f)};
 }
 
 /* Edge e clipped to column [c, c1]: x range [xl, xr], a miss if xr < xl (then it does not bound
  * the piece, and its clipped width is 0). Updates the piece's extent. */
-static ALWAYS_INLINE void clip_edge(const Edge *e, float c, float c1, float *e_lo, float *e_hi, float *sw, float *lo,
-                             float *hi) {
+static ALWAYS_INLINE void clip_edge(const Edge *e, float c, float c1, float *e_lo, float *e_hi, float *sw,
+                                    float *lo, float *hi) {
     const float xl = max2(e->xmin, c), xr = min2(e->xmax, c1), d = xr - xl;
     const float yl = (xl - e->xa) * e->slope + e->ya, yr = (xr - e->xa) * e->slope + e->ya;
     *e_lo = min2(yl, yr);
@@ -278,8 +274,8 @@ static ALWAYS_INLINE void clip_edge(const Edge *e, float c, float c1, float *e_l
 
 /* An edge's parts of the area above y = cut_top and below y = cut_bottom: the piece's are
  * |sum_edges sw mean((Y - y)^+)| (below: (y - Y)^+). */
-static ALWAYS_INLINE void edge_areas(float e_lo, float e_hi, float sw, float cut_top, float cut_bottom, float *top,
-                              float *bottom) {
+static ALWAYS_INLINE void edge_areas(float e_lo, float e_hi, float sw, float cut_top, float cut_bottom,
+                                     float *top, float *bottom) {
     const float inv = (1.0f / max2(e_hi - e_lo, (float)1e-12)) * 0.5f;
     const float qt = min2(max2(e_lo, cut_top), e_hi) - e_lo;
     *top += (qt * qt * inv + max2(cut_top - e_hi, 0.0f)) * sw;
@@ -289,8 +285,8 @@ static ALWAYS_INLINE void edge_areas(float e_lo, float e_hi, float sw, float cut
 
 /* The rows [*s, *e) of the piece of the triangle with edges e in column [c, c + 1]
  * (render.py's _piece_rows, _end_areas). */
-static ALWAYS_INLINE void piece_rows(Edge e0, Edge e1, Edge e2, float c, int is_ccw, float min_area_ccw, float *s,
-                              float *e_out) {
+static ALWAYS_INLINE void piece_rows(Edge e0, Edge e1, Edge e2, float c, int is_ccw, float min_area_ccw,
+                                     float *s, float *e_out) {
     const float c1 = c + 1.0f;
     float lo0, hi0, sw0, lo1, hi1, sw1, lo2, hi2, sw2, lo = INFINITY, hi = -INFINITY;
     clip_edge(&e0, c, c1, &lo0, &hi0, &sw0, &lo, &hi);
@@ -367,7 +363,7 @@ static void scatter(int32_t *restrict diff, const int32_t *restrict i0, const in
     }
 }
 
-/* scatter of two sets of runs at once. */
+/* Two sets of runs added at once. */
 static void scatter2(int32_t *restrict diff, const int32_t *restrict i0, const int32_t *restrict i1,
                      const int32_t *restrict i2, const int32_t *restrict i3, int64_t n) {
     for (int64_t p = 0; p < n; p++) {
@@ -462,9 +458,9 @@ static void cumulative_rows(int32_t *restrict diff, int32_t row_min, int32_t row
  * NULL. Returns 0, or -1 if scratch memory could not be allocated. */
 int neuroant_coverage(const float *vert_x, const float *vert_y, const float *vert_dz, int64_t n_vert,
                       const int32_t *tri, int64_t n_tri, const float *view_xy, const float *heading_rad,
-                      const double *view_xy64, const double *heading64, int64_t n_views, int32_t n_cols, int32_t n_circle, int32_t n_sky, float px_per_rad,
-                      float row_top, float min_area_cw, float min_area_ccw, int32_t clamp, int32_t row_align,
-                      float *counts, int32_t *row_min) {
+                      const double *view_xy64, const double *heading64, int64_t n_views, int32_t n_cols,
+                      int32_t n_circle, int32_t n_sky, float px_per_rad, float row_top, float min_area_cw,
+                      float min_area_ccw, int32_t clamp, int32_t row_align, float *counts, int32_t *row_min) {
     const Grid g = {n_cols, n_circle, n_sky, px_per_rad, row_top, min_area_cw, min_area_ccw};
     /* diff: (n_sky + 1, n_cols) row-difference array, then the trash slots. */
     const size_t n_diff = (size_t)n_cols * (size_t)(n_sky + 1) + TRASH;
@@ -504,8 +500,8 @@ int neuroant_coverage(const float *vert_x, const float *vert_y, const float *ver
         const float ex = view_xy != NULL ? view_xy[2 * b] : (float)view_xy64[2 * b];
         const float ey = view_xy != NULL ? view_xy[2 * b + 1] : (float)view_xy64[2 * b + 1];
         vertex_pixels(vert_x, vert_y, vert_dz, n_vert, ex, ey, &g, px, py, az, el_tan);
-        if (heading_rad != NULL) heading_columns(az, n_vert, heading_rad[b], &g, px);
-        if (heading_rad == NULL && heading64 != NULL) heading_columns(az, n_vert, (float)heading64[b], &g, px);
+        if (heading_rad != NULL || heading64 != NULL)
+            heading_columns(az, n_vert, heading_rad != NULL ? heading_rad[b] : (float)heading64[b], &g, px);
         const int32_t r = triangle_stage(tri, tri + n_tri, tri + 2 * n_tri, n_tri, px, py, &g, ts.x[0], ts.x[1],
                                          ts.x[2], ts.y[0], ts.y[1], ts.y[2], ts.col0, ts.n_pieces, ts.ccw, ts.one_px0,
                                          ts.one_px1);
