@@ -2,7 +2,7 @@
 
 The kernel computes what :func:`neuroant.vision.render.coverage_chunks` computes, op for op in
 float32 (atan2/atan in double, rounded to float; torch's are within 1 ulp): on the 160 reference
-poses its sky masks equal the torch renderer's pixel for pixel, at ~80-90 us per view and core
+poses its sky masks equal the torch renderer's pixel for pixel, at ~55-60 us per view and core
 (World.mat) instead of ~1,100. It is built with the system C compiler (``$CC``, else ``cc``;
 ~1-2 s) into a cache directory (``$NEUROANT_CACHE_DIR``, else ``$XDG_CACHE_HOME/neuroant``, else
 ``~/.cache/neuroant``) under a name keyed by the source, compiler, flags and platform, and loaded
@@ -271,21 +271,16 @@ def _scratch(n_views: int, n_rows: int, n_cols: int) -> _Scratch:
     reused, they are not page-faulted in again for every task; their views are made once per
     size (a view is a torch op: ~1 us, and 20-40 us at batch 1 with its code out of cache)."""
     key = (n_views, n_rows, n_cols)
-    views = getattr(_LOCAL, "views", None)
-    hit = views.get(key) if views is not None else None
+    hit = getattr(_LOCAL, "views", {}).get(key)
     if hit is not None:
         return hit
     size = n_views * n_rows * n_cols
     counts, row_min = getattr(_LOCAL, "counts", None), getattr(_LOCAL, "row_min", None)
-    if counts is None or counts.numel() < size:
-        _LOCAL.counts = counts = torch.empty(size)
-        _LOCAL.views = views = {}  # the old buffer's views go with it
-    if row_min is None or row_min.numel() < n_views:
-        _LOCAL.row_min = row_min = torch.empty(n_views, dtype=torch.int32)
-        _LOCAL.views = views = {}
-    if views is None:
-        _LOCAL.views = views = {}
-    views[key] = hit = _Scratch(counts[:size].view(n_views, n_rows, n_cols), row_min[:n_views], {})
+    if counts is None or counts.numel() < size or row_min.numel() < n_views:
+        _LOCAL.counts = counts = torch.empty(max(size, 0 if counts is None else counts.numel()))
+        _LOCAL.row_min = row_min = torch.empty(max(n_views, 0 if row_min is None else row_min.numel()), dtype=torch.int32)
+        _LOCAL.views = {}  # the old buffers' views go with them
+    hit = _LOCAL.views[key] = _Scratch(counts[:size].view(n_views, n_rows, n_cols), row_min[:n_views], {})
     return hit
 
 
@@ -354,7 +349,7 @@ class RasterKernel:
         )
         self._px_per_rad = _float32(180.0 / torch.pi / spec.deg_per_px)
         self._row_top = _float32(spec.el_max_deg / spec.deg_per_px)
-        # Per-call constants, computed once: a call at batch 1 costs ~100 us of Python and torch.
+        # Per-call constants, computed once (at batch 1 every microsecond of Python counts).
         self._n_cols, self._n_sky = spec.n_cols, spec.n_sky_rows
         self._per_task = max(1, min(_MAX_TASK_VIEWS, _MAX_CHUNK_PIXELS // max(1, spec.n_cols * self._n_sky)))
         self._world = (self._vx.data_ptr(), self._vy.data_ptr(), self._vdz.data_ptr(), self._vx.shape[0],
