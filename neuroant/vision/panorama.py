@@ -189,7 +189,8 @@ class LowResPanorama:
         b, W, rows = cov.counts.shape
         # covered pixels per block, summed in the counts' own (b, W, rows) layout (rows contiguous:
         # a fast reduction) before the transpose; whole numbers, so exactly the resize's input sums
-        blocks = (cov.counts > 0).view(torch.uint8).view(b, W // g, g, rows).sum(2, dtype=torch.float64)
+        covered = cov.counts if cov.binary else (cov.counts > 0).view(torch.uint8)
+        blocks = covered.view(b, W // g, g, rows).sum(2, dtype=torch.float64)
         blocks = blocks.transpose(1, 2)  # (b, rows, W / g)
         ry = self._ry64[:, cov.row0 : n_sky]
         parts = [(ground + torch.matmul(ry, blocks[lo : lo + _CHUNK])).to(torch.float32)
