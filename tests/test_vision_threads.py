@@ -160,3 +160,24 @@ def test_a_changed_world_gives_a_new_eye(monkeypatch):
         zernike_amplitudes(World(tri.clone()), xy)
     assert len(eye_module._EYES) == eye_module.EYE_CACHE_SIZE
     eye_module.clear_eye_cache()
+
+
+def test_the_walk_engine_runs_torch_at_one_thread(paper_world, monkeypatch, torch_threads):
+    """One owner of parallelism: the step's small ops at one torch thread (the vision layer alone
+    may thread), the caller's setting restored after the walk."""
+    import neuroant.sim.driver as driver
+    from neuroant.config import ModelConfig
+    from neuroant.sim.walks import run_learning_walks
+    from neuroant.vision import WorldView
+
+    seen, real = set(), driver.step
+
+    def spy(*args, **kwargs):
+        seen.add(torch.get_num_threads())
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(driver, "step", spy)
+    torch.set_num_threads(2)
+    cfg = ModelConfig().replace(walks={"n_walks": 1, "first_planned_steps": 12})
+    run_learning_walks(cfg, WorldView(paper_world, 0.01, 0.0), 2, seed=0)
+    assert seen == {1} and torch.get_num_threads() == 2

@@ -29,6 +29,7 @@ from neuroant.sim.records import STEP_DONE, STEP_START
 from neuroant.sim.sense import sense
 from neuroant.sim.state import Plan, StepOutput, WalkState
 from neuroant.sim.step import step
+from neuroant.vision.kernel import torch_serial
 
 _POSE = ("xy_m", "heading_rad", "pi_xy_m")
 
@@ -129,6 +130,11 @@ def run(policy, brain, eye, on_step: Callable[[int], None] | None = None,
             records then hold only times >= t0, and the kept positions start at ``t0``).
         stop: end before step ``stop`` (default: when every agent has finished).
     """
+    with torch_serial():  # the step's small ops gain nothing from torch's threads (see _run)
+        return _run(policy, brain, eye, on_step, resume, stop)
+
+
+def _run(policy, brain, eye, on_step, resume, stop) -> Trace:
     t0, state = (0, policy.start(brain)) if resume is None else resume
     rec = _Records(policy.t_max, state, len(brain.lv.cues))
     xs, hs = ([state.xy_m], [state.heading_rad]) if policy.keep_graph else (None, None)

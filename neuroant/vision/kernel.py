@@ -70,6 +70,11 @@ _MAX_CHUNK_PIXELS = 1 << 21
 # threads (quiet machine, World.mat).
 _MAX_TASK_VIEWS = 32
 _TASKS_PER_THREAD = 4
+# A task's fixed cost (the encoder's ~10 torch ops, the hand-over) is that of several views: a
+# batch is shared between threads only in tasks of at least this many views (measured: the
+# learning walks' 1-9 views per call cut into one-view tasks ran 10 x 4 walks in 15.5 s on 2
+# threads against 8.5 s on one).
+_MIN_TASK_VIEWS = 16
 THREADS_ENV = "NEUROANT_VISION_THREADS"
 # Encoded rows start at a multiple of this (see RasterKernel.coverage_chunks).
 _ROW_BUCKET = 8
@@ -361,7 +366,7 @@ class RasterKernel:
         """Render the views and call ``consume(views, Coverage)`` on each task's coverage, in its worker.
 
         ``views`` is a slice or an index tensor of the batch. The batch is cut into tasks of at
-        most _MAX_TASK_VIEWS views, at least _TASKS_PER_THREAD per thread, run by the caller and
+        most _MAX_TASK_VIEWS views, at least _TASKS_PER_THREAD per thread (of at least _MIN_TASK_VIEWS views), run by the caller and
         ``n_threads - 1`` pool workers (:func:`run_tasks`). Each view's rows start at its first covered row rounded down
         to a multiple of _ROW_BUCKET (a task's views grouped by it): encodings, whose float
         rounding depends on the number of rows, then depend neither on the other views nor on
@@ -374,7 +379,7 @@ class RasterKernel:
             return
         n_tasks = -(-b // self._per_task)
         if n_threads > 1:
-            n_tasks = max(n_tasks, min(b, _TASKS_PER_THREAD * n_threads))
+            n_tasks = max(n_tasks, min(b // _MIN_TASK_VIEWS, _TASKS_PER_THREAD * n_threads))
         if n_tasks == 1:  # the learning walks' calls (1-9 views): no task machinery, float64 as it is
             self._task(_kernel_input(xy), None if heading_rad is None else _kernel_input(heading_rad), 0, b, consume)
             return
