@@ -28,6 +28,7 @@ import numpy as np
 import torch
 
 from neuroant.vision.geometry import PanoramaSpec, VisionInputError
+from neuroant.vision.zernike import encode_coverage
 
 INTERPOLATIONS = ("area", "linear")
 _CHUNK = 64
@@ -78,6 +79,7 @@ class LowResPanorama:
         self.kernel = self._column_kernel(rx)
         self._turn_cache: dict = {}
         self._ry64 = self.ry.double()
+        self._ground64 = self._ry64[:, spec.n_sky_rows :].sum(1, keepdim=True)  # below the horizon: ground in every view
 
     def _column_kernel(self, rx: np.ndarray) -> torch.Tensor:
         """``(W,)`` the kernel ``k`` with ``Rx[c, j] = k[(j - c stride) mod W]``; checks the structure."""
@@ -174,25 +176,23 @@ class LowResPanorama:
         if eye.spec != self.spec:
             raise VisionInputError(f"the eye's panorama {eye.spec} is not this one's {self.spec}")
         out = torch.empty(xy_m.shape[0], self.height, self.spec.n_cols // g, dtype=torch.float32)
-        every = torch.arange(xy_m.shape[0])
 
         def put(views, cov) -> None:  # may run on the renderer's threads: disjoint rows of out
-            out[every[views]] = self._coverage_block_rows(cov, g)
+            out[views] = self._coverage_block_rows(cov, g)
 
         eye._each_coverage(xy_m, heading_rad, put)
         return out
 
     def _coverage_block_rows(self, cov, g: int) -> torch.Tensor:
         """``(b, h, W / g)`` float32 block rows of one part of the renderer's coverage (:meth:`block_rows`)."""
-        n_sky = self.spec.n_sky_rows
-        ground = g * self._ry64[:, n_sky:].sum(1, keepdim=True)  # below the horizon: ground in every view
+        ground = g * self._ground64
         b, W, rows = cov.counts.shape
         # covered pixels per block, summed in the counts' own (b, W, rows) layout (rows contiguous:
         # a fast reduction) before the transpose; whole numbers, so exactly the resize's input sums
         covered = cov.counts if cov.binary else (cov.counts > 0).view(torch.uint8)
         blocks = covered.view(b, W // g, g, rows).sum(2, dtype=torch.float64)
         blocks = blocks.transpose(1, 2)  # (b, rows, W / g)
-        ry = self._ry64[:, cov.row0 : n_sky]
+        ry = self._ry64[:, cov.row0 : self.spec.n_sky_rows]
         parts = [(ground + torch.matmul(ry, blocks[lo : lo + _CHUNK])).to(torch.float32)
                  for lo in range(0, b, _CHUNK)]  # fmt: skip
         return parts[0] if len(parts) == 1 else torch.cat(parts)
@@ -220,15 +220,12 @@ class _CompassEye:
         self.n_coefficients = self.n_zernike + panorama.height * panorama.spec.n_cols // g
 
     def amplitudes(self, xy: torch.Tensor) -> torch.Tensor:
-        from neuroant.vision.zernike import encode_coverage
-
         out = torch.empty(xy.shape[0], self.n_coefficients, dtype=torch.float32)
-        every, K = torch.arange(xy.shape[0]), self.n_zernike
+        K = self.n_zernike
 
         def put(views, cov) -> None:  # may run on the renderer's threads: disjoint rows of out
-            rows = every[views]
-            out[rows, :K] = encode_coverage(cov, self.eye.spec, self.eye.n_max).abs()
-            out[rows, K:] = self.panorama._coverage_block_rows(cov, self.g).flatten(1)
+            out[views, :K] = encode_coverage(cov, self.eye.spec, self.eye.n_max).abs()
+            out[views, K:] = self.panorama._coverage_block_rows(cov, self.g).flatten(1)
 
         self.eye._each_coverage(xy, None, put)
         return out
