@@ -176,3 +176,24 @@ def test_a_bad_scheduler_address_is_refused_before_any_work(tmp_path, capsys, co
     assert ("--scheduler 'localhost:8786': expected a Dask scheduler address such as tcp://HOST:8786"
             in capsys.readouterr().err)
     assert not out.exists()
+
+
+@pytest.mark.parametrize("command", ["reproduce", "ringtest"])
+def test_an_unreachable_scheduler_fails_with_one_line(tmp_path, capsys, monkeypatch, command):
+    """A well-formed address where no scheduler listens: one clear line and exit 2, not a hang or
+    asyncio's traceback, and no stage ran (no stage file was written)."""
+    import socket
+
+    import neuroant.experiments.executor as ex
+
+    monkeypatch.setattr(ex, "CONNECT_TIMEOUT_S", 2.0)
+    with socket.socket() as s:  # a port nobody listens on: bound, then closed
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    address = f"tcp://127.0.0.1:{port}"
+    out = tmp_path / "o"
+    assert cli_main([command, "--quick", "--scheduler", address, "--out", str(out), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert f"--scheduler {address}: cannot connect to a Dask scheduler there" in err
+    assert "Traceback" not in err
+    assert not list(out.glob("stages/*.pt"))

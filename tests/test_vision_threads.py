@@ -162,9 +162,11 @@ def test_a_changed_world_gives_a_new_eye(monkeypatch):
     eye_module.clear_eye_cache()
 
 
-def test_the_walk_engine_runs_torch_at_one_thread(paper_world, monkeypatch, torch_threads):
-    """One owner of parallelism: the step's small ops at one torch thread (the vision layer alone
-    may thread), the caller's setting restored after the walk."""
+@pytest.mark.parametrize("env, loop_vision_threads", [(None, 1), ("2", 2)])
+def test_the_walk_engine_runs_at_one_thread(paper_world, monkeypatch, torch_threads, env, loop_vision_threads):
+    """One owner of parallelism: the loop's small ops at one torch thread and its renders on one
+    vision thread (``$NEUROANT_VISION_THREADS`` overrides the latter), the caller's settings
+    restored after the walk."""
     import neuroant.sim.driver as driver
     from neuroant.config import ModelConfig
     from neuroant.sim.walks import run_learning_walks
@@ -173,11 +175,27 @@ def test_the_walk_engine_runs_torch_at_one_thread(paper_world, monkeypatch, torc
     seen, real = set(), driver.step
 
     def spy(*args, **kwargs):
-        seen.add(torch.get_num_threads())
+        seen.add((torch.get_num_threads(), vision_threads()))
         return real(*args, **kwargs)
 
     monkeypatch.setattr(driver, "step", spy)
+    if env is None:
+        monkeypatch.delenv(kernel.THREADS_ENV, raising=False)
+    else:
+        monkeypatch.setenv(kernel.THREADS_ENV, env)
     torch.set_num_threads(2)
     cfg = ModelConfig().replace(walks={"n_walks": 1, "first_planned_steps": 12})
     run_learning_walks(cfg, WorldView(paper_world, 0.01, 0.0), 2, seed=0)
-    assert seen == {1} and torch.get_num_threads() == 2
+    assert seen == {(1, loop_vision_threads)}
+    assert torch.get_num_threads() == 2 and vision_threads() == min(2, kernel.usable_cores())
+
+
+def test_engine_serial_nests_and_restores(monkeypatch, torch_threads):
+    monkeypatch.delenv(kernel.THREADS_ENV, raising=False)
+    torch.set_num_threads(2)
+    outside = vision_threads()
+    with kernel.engine_serial():
+        with kernel.engine_serial():
+            assert vision_threads() == 1 and torch.get_num_threads() == 1
+        assert vision_threads() == 1 and torch.get_num_threads() == 1
+    assert vision_threads() == outside and torch.get_num_threads() == 2

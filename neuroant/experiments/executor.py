@@ -189,6 +189,10 @@ def _import_client():
     return Client
 
 
+#: Seconds to wait for a Dask scheduler to answer before ``--scheduler`` fails with a clear line.
+CONNECT_TIMEOUT_S = 30.0
+
+
 def _dask_client(scheduler):
     Client = _import_client()
     if isinstance(scheduler, Client):
@@ -196,7 +200,7 @@ def _dask_client(scheduler):
     if isinstance(scheduler, str) and not scheduler.startswith(SCHEMES):
         raise WorkersError(f"--scheduler {scheduler!r}: expected a Dask scheduler address such as tcp://HOST:8786")
     try:
-        return Client(scheduler, timeout="30s"), True
+        return Client(scheduler, timeout=f"{CONNECT_TIMEOUT_S}s"), True
     except OSError as e:  # unreachable: a clear line, not asyncio's traceback
         raise ClusterUnavailable(f"--scheduler {scheduler}: cannot connect to a Dask scheduler there ({e})") from e
 

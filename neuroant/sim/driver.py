@@ -29,7 +29,7 @@ from neuroant.sim.records import STEP_DONE, STEP_START
 from neuroant.sim.sense import sense
 from neuroant.sim.state import Plan, StepOutput, WalkState
 from neuroant.sim.step import step
-from neuroant.vision.kernel import torch_serial
+from neuroant.vision.kernel import engine_serial
 
 _POSE = ("xy_m", "heading_rad", "pi_xy_m")
 
@@ -130,7 +130,7 @@ def run(policy, brain, eye, on_step: Callable[[int], None] | None = None,
             records then hold only times >= t0, and the kept positions start at ``t0``).
         stop: end before step ``stop`` (default: when every agent has finished).
     """
-    with torch_serial():  # the step's small ops gain nothing from torch's threads (see _run)
+    with engine_serial():  # one thread for the step's small ops and its renders (engine_serial says why)
         return _run(policy, brain, eye, on_step, resume, stop)
 
 

@@ -209,6 +209,8 @@ def vision_threads() -> int:
         if n < 1:
             raise VisionInputError(f"{THREADS_ENV} must be a positive integer, got {raw!r}")
         return n
+    if _ENGINE.depth > 0:  # inside the walk engine's loop (see engine_serial)
+        return 1
     budget = _SERIAL.saved if _SERIAL.depth > 0 else torch.get_num_threads()  # the setting outside vision calls
     return max(1, min(budget, usable_cores()))
 
@@ -321,6 +323,42 @@ def torch_serial() -> _TorchSerial:
     other threads' torch ops also run on one thread while a vision call is in progress.
     """
     return _SERIAL
+
+class _EngineSerial:
+    """torch and the vision layer both at one thread while a walk engine loop runs (see :func:`engine_serial`)."""
+
+    def __init__(self) -> None:
+        self.lock, self.depth = threading.Lock(), 0
+
+    def __enter__(self) -> None:
+        _SERIAL.__enter__()
+        with self.lock:
+            self.depth += 1
+
+    def __exit__(self, *exc) -> None:
+        with self.lock:
+            self.depth -= 1
+        _SERIAL.__exit__(*exc)
+
+
+_ENGINE = _EngineSerial()
+
+
+def engine_serial() -> _EngineSerial:
+    """A context for the walk engine's time loop: torch at one thread (:func:`torch_serial`) and
+    the vision layer's calls on one thread too, unless ``$NEUROANT_VISION_THREADS`` says otherwise
+    (re-entrant, thread-safe, process-wide like ``torch.set_num_threads``).
+
+    Why: a loop step renders 1 to a few hundred views between some 200 small torch ops. Sharing
+    those calls between two threads made every run slower than one thread on the 2-core machine
+    the package is measured on (10 agents x 3 walks: median 5.51 s at 2 threads against 4.31 s at
+    one and 4.42 s with the loop's vision at one, alternated in one process; the homing test 47-59 s
+    against 41-46 s), so the loop has one owner of threads: none. Parallel work in a simulation
+    goes to processes (stages, sweeps: :mod:`neuroant.experiments.executor`); the vision layer
+    still threads its bulk calls outside the loop (grids filled up front, the public functions).
+    """
+    return _ENGINE
+
 
 def _float32(value: float) -> float:
     return float(torch.tensor(value, dtype=torch.float32))
