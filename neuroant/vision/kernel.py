@@ -404,9 +404,10 @@ class RasterKernel:
         """Render the views and call ``consume(views, Coverage)`` on each task's coverage, in its worker.
 
         ``views`` is a slice or an index tensor of the batch. The batch is cut into tasks of at
-        most _MAX_TASK_VIEWS views, at least _TASKS_PER_THREAD per thread (of at least _MIN_TASK_VIEWS views), run by the caller and
-        ``n_threads - 1`` pool workers (:func:`run_tasks`). Each view's rows start at its first covered row rounded down
-        to a multiple of _ROW_BUCKET (a task's views grouped by it): encodings, whose float
+        most _MAX_TASK_VIEWS views, at least _TASKS_PER_THREAD per thread (of at least
+        _MIN_TASK_VIEWS views), run by the caller and ``n_threads - 1`` pool workers
+        (:func:`run_tasks`). Each view's rows start at its first covered row rounded down to a
+        multiple of _ROW_BUCKET (a task's views grouped by it): encodings, whose float
         rounding depends on the number of rows, then depend neither on the other views nor on
         the tasks. ``consume`` must not keep ``Coverage.counts`` (a per-thread scratch buffer).
         Call it with torch at one thread (:func:`torch_serial`): workers run torch ops.
