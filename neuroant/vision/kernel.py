@@ -15,6 +15,7 @@ The tasks run on :func:`vision_threads` threads (``$NEUROANT_VISION_THREADS``, e
 ``torch.get_num_threads()``, at most the usable cores): the caller plus workers of one
 persistent, process-wide pool, each taking the next task when done (a thread slowed by another
 process takes fewer). Torch runs at one intra-op thread for the call (:func:`torch_serial`).
+Inside the walk engine's loop the calls run on one thread (:func:`engine_serial` says why).
 
 Why: before, the kernel's Python threads rendered and the encoder's ~20 medium torch ops then
 ran on torch's OpenMP team in the calling thread. On a shared machine every one of those ops
@@ -351,11 +352,11 @@ def engine_serial() -> _EngineSerial:
 
     Why: a loop step renders 1 to a few hundred views between some 200 small torch ops. Sharing
     those calls between two threads made every run slower than one thread on the 2-core machine
-    the package is measured on (10 agents x 3 walks: median 5.51 s at 2 threads against 4.31 s at
-    one and 4.42 s with the loop's vision at one, alternated in one process; the homing test 47-59 s
-    against 41-46 s), so the loop has one owner of threads: none. Parallel work in a simulation
+    the package is measured on (World.mat, 10 agents x 4 walks: median 9.90 s with the loop's
+    renders on 2 threads, 8.33 s on one; the homing test 55.8-59.4 s against 42.6-47.1 s; see the
+    README's "Threads"), so the loop has one owner of threads: none. Parallel work in a simulation
     goes to processes (stages, sweeps: :mod:`neuroant.experiments.executor`); the vision layer
-    still threads its bulk calls outside the loop (grids filled up front, the public functions).
+    still threads bulk calls made outside a loop (the public functions, a grid filled beforehand).
     """
     return _ENGINE
 
