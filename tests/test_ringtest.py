@@ -241,8 +241,9 @@ def test_ringtest_end_to_end_writes_every_file_and_resumes(tmp_path):
 
 
 def test_workers_give_the_same_files_as_one(tmp_path):
-    """``workers=2`` and ``workers=1``: the same stage files, equivalence.csv and ringtest.json, byte for
-    byte (apart from the timing fields and the command, which names --out); the stages declare their needs."""
+    """``workers=2`` and a 2-worker Dask LocalCluster against ``workers=1``: the same stage files,
+    equivalence.csv and ringtest.json, byte for byte (apart from the timing fields and the command,
+    which names --out); the stages declare their needs."""
     from stage_tasks import synthetic_eye
 
     cfg_path = tmp_path / "tiny.toml"
@@ -255,17 +256,23 @@ def test_workers_give_the_same_files_as_one(tmp_path):
                      "replay-ring": ("walks-ring",), "homing-vector": ("walks-vector",), "homing-ring": ("walks-ring",),
                      "rotation-90-after1-vector": ("walks-vector",), "rotation-90-after1-ring": ("walks-ring",),
                      "plume-vector": (), "plume-ring": ()}
-    one, two = tmp_path / "one", tmp_path / "two"
+    from dask.distributed import LocalCluster
+
+    one, two, dask = tmp_path / "one", tmp_path / "two", tmp_path / "dask"
     m1 = rt.run_ringtest(out_dir=one, workers=1, **kw)
     m2 = rt.run_ringtest(out_dir=two, workers=2, **kw)
-    assert set(m2["stage_wall_s"]) == set(needs)  # every stage ran, in the workers
-    for name in needs:
-        assert (one / "stages" / f"{name}.pt").read_bytes() == (two / "stages" / f"{name}.pt").read_bytes(), name
-    assert (one / "equivalence.csv").read_bytes() == (two / "equivalence.csv").read_bytes()
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        m3 = rt.run_ringtest(out_dir=dask, scheduler=cluster.scheduler_address, **kw)
     other = ("wall_time_s", "stage_wall_s", "stage_wall_all_runs_s", "command")
-    saved = [{k: v for k, v in json.loads((d / "ringtest.json").read_text()).items() if k not in other}
-             for d in (one, two)]
-    assert saved[0] == saved[1] and m1["command"].replace(str(one), str(two)) == m2["command"]
+    for d, m in ((two, m2), (dask, m3)):
+        assert set(m["stage_wall_s"]) == set(needs), d.name  # every stage ran, in the workers
+        for name in needs:
+            assert (one / "stages" / f"{name}.pt").read_bytes() == (d / "stages" / f"{name}.pt").read_bytes(), (d.name, name)
+        assert (one / "equivalence.csv").read_bytes() == (d / "equivalence.csv").read_bytes(), d.name
+        saved = [{k: v for k, v in json.loads((x / "ringtest.json").read_text()).items() if k not in other}
+                 for x in (one, d)]
+        assert saved[0] == saved[1], d.name
+    assert m1["command"].replace(str(one), str(two)) == m2["command"]
     with pytest.raises(rt.RingTestError, match="cannot be sent to worker processes"):
         rt.run_ringtest(out_dir=tmp_path / "lambda", workers=2, **{**kw, "eye_factory": lambda w, s, c: SyntheticEye()})
     assert not (tmp_path / "lambda").exists()
