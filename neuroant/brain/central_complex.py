@@ -164,6 +164,7 @@ class PathIntegrator(nn.Module):
         mask: torch.Tensor | None = None,
         *,
         noise: torch.Tensor | None = None,
+        check: bool = True,
     ) -> PIState:
         """Accumulate one step ``step_xy_m (B, 2)`` (metres) with PI noise.
 
@@ -171,16 +172,19 @@ class PathIntegrator(nn.Module):
         so the stream does not depend on the mask), or given as ``noise`` (``(B, 2)`` standard
         normals from the caller's own random streams). Neither is needed when noiseless.
         ``mask (B,)`` bool: True where the agent steps; the others keep their home vector.
+        ``check=False`` skips the shape checks (the walk engine's hot loop, its own tensors).
         """
         h = state.home_xy_m
-        _check_batch("state.home_xy_m", h, (None, 2))
         B = h.shape[0]
-        _check_batch("step_xy_m", step_xy_m, (B, 2))
-        _check_mask(mask, B)
+        if check:
+            _check_batch("state.home_xy_m", h, (None, 2))
+            _check_batch("step_xy_m", step_xy_m, (B, 2))
+            _check_mask(mask, B)
         z = None
         if self.noise_fraction > 0:
             if noise is not None:
-                _check_batch("noise", noise, (B, 2))
+                if check:
+                    _check_batch("noise", noise, (B, 2))
                 z = noise
             elif generator is not None:
                 z = torch.randn(B, 2, generator=generator, dtype=step_xy_m.dtype, device=step_xy_m.device)
@@ -188,18 +192,22 @@ class PathIntegrator(nn.Module):
                 raise CentralComplexError("noise_fraction > 0: pass a torch.Generator or noise (B, 2) standard normals")
         return pi_step(state, step_xy_m, z, self.noise_fraction, mask)
 
-    def decode(self, state: PIState, true_xy_m: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    def decode(self, state: PIState, true_xy_m: torch.Tensor | None = None,
+               check: bool = True) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
         """``(theta_pi_rad (B,), distance_m (B,))`` of the home vector.
 
         With ``bearing == 'exact'`` (the reference code) both come from the true position
-        ``true_xy_m (B, 2)``: bearing ``atan2(-xy)`` and distance ``|xy|``.
+        ``true_xy_m (B, 2)``: bearing ``atan2(-xy)`` and distance ``|xy|``. ``check=False`` skips
+        the shape checks (the walk engine's hot loop).
         """
         h = state.home_xy_m
-        _check_batch("state.home_xy_m", h, (None, 2))
+        if check:
+            _check_batch("state.home_xy_m", h, (None, 2))
         if self.bearing == "exact":
             if true_xy_m is None:
                 raise CentralComplexError("bearing 'exact' needs true_xy_m (B, 2), the agents' positions")
-            _check_batch("true_xy_m", true_xy_m, (h.shape[0], 2))
+            if check:
+                _check_batch("true_xy_m", true_xy_m, (h.shape[0], 2))
             h = -true_xy_m
         return torch.atan2(h[:, 1], h[:, 0]), torch.linalg.vector_norm(h, dim=-1)
 

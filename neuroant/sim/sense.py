@@ -76,11 +76,16 @@ def _read_views(mb, amp: torch.Tensor, idx: torch.Tensor, li: torch.Tensor, B: i
         r_all[:, 1:].index_put_((li,), amp[n_view:].view(li.shape[0], V, n_vpn))
         novelty = _per_agent(mb, r_all, mb.novelty, check=False)
         return novelty[:, 0], novelty[:, 1:], r_all[:, 1:]
-    r_vpn = torch.zeros(B, n_vpn, dtype=amp.dtype).index_put_((idx,), amp[:n_view])
+    # every agent reading (the common case): the rendered rows are already in agent order
+    r_vpn = amp[:B] if n_view == B else torch.zeros(B, n_vpn, dtype=amp.dtype).index_put_((idx,), amp[:n_view])
     r_mbon = _per_agent(mb, r_vpn, mb.novelty, check=False)
     if bool(learn.any()):
         mb.learn(r_vpn.detach(), learn)
-    r_vpn_p = torch.zeros(B, V, n_vpn, dtype=amp.dtype).index_put_((li,), amp[n_view:].view(li.shape[0], V, n_vpn))
+    probe_amp = amp[n_view:].view(li.shape[0], V, n_vpn)
+    if li.shape[0] == B:
+        r_vpn_p = probe_amp
+    else:
+        r_vpn_p = torch.zeros(B, V, n_vpn, dtype=amp.dtype).index_put_((li,), probe_amp)
     probes = _per_agent(mb, r_vpn_p, mb.novelty, check=False) if li.shape[0] else torch.zeros(B, V, dtype=r_mbon.dtype)
     return r_mbon, probes, r_vpn_p
 
@@ -149,7 +154,7 @@ def sense(brain, eye, state: WalkState, plan: Plan, senses: Senses, sigma_m: tor
         theta_v[li], aimless[li] = theta.to(dt), aim
     elif senses.compass == "temporal":
         theta_v = torch.where(plan.probe, temporal_compass(r_mbon, state.lv, heading, senses.temporal_gain), theta_v)
-    theta_pi, r_pi = brain.pi.decode(state.pi, true_xy_m=xy)
+    theta_pi, r_pi = brain.pi.decode(state.pi, true_xy_m=xy, check=False)
     ctx = CueContext(xy_m=xy, heading_rad=heading, sigma_m=sigma_m, brain=brain,
                      visual=(mb.familiarity(r_mbon).to(dt), theta_v), pi=(theta_pi.to(dt), r_pi.to(dt)),
                      odour_surrogate=senses.odour_surrogate)  # fmt: skip

@@ -27,7 +27,7 @@ def step(brain, state: WalkState, plan: Plan, percept: Percept, policy, t: int) 
     xy = state.xy_m + step_xy
     pi = state.pi
     if policy.integrates_path:
-        pi = brain.pi.step(state.pi, step_xy, noise=policy.pi_noise(t), mask=active)
+        pi = brain.pi.step(state.pi, step_xy, noise=policy.pi_noise(t), mask=active, check=False)
     moved = state._replace(xy_m=xy, heading_rad=heading, pi=pi, lv=lv_state,
                            n_steps=state.n_steps + active, n_scans=state.n_scans + plan.learn)  # fmt: skip
     at_goal, failed = policy.end(moved, plan, t)
