@@ -106,6 +106,37 @@ def test_a_worker_error_reaches_the_caller(c_eye, monkeypatch, torch_threads):
     assert torch.get_num_threads() == 2
 
 
+def test_the_caller_does_not_wait_for_a_helper_that_never_starts(torch_threads):
+    """With the pool's worker held up (as by a busy core), the caller runs every task itself and
+    returns; the late helper then finds nothing to do and leaves torch's setting alone."""
+    torch.set_num_threads(2)
+    pool = kernel._shared_pool(1)
+    release, holding = threading.Event(), threading.Event()
+
+    def hold():
+        holding.set()
+        release.wait(30)
+
+    pool.submit(hold)
+    assert holding.wait(10)
+    ran, finished = [], threading.Event()
+
+    def call():
+        kernel.run_tasks(iter([lambda i=i: ran.append((i, threading.current_thread())) for i in range(4)]), 2)
+        finished.set()
+
+    caller = threading.Thread(target=call)
+    caller.start()
+    try:
+        assert finished.wait(10), "run_tasks waited for a helper that had not started"
+        assert [i for i, _ in ran] == [0, 1, 2, 3] and {t for _, t in ran} == {caller}
+    finally:
+        release.set()
+        caller.join(10)
+    pool.submit(lambda: None).result(10)  # the late helper has run by now
+    assert torch.get_num_threads() == 2
+
+
 def test_thread_setting(monkeypatch, torch_threads):
     monkeypatch.setenv(kernel.THREADS_ENV, "3")
     assert vision_threads() == 3

@@ -234,33 +234,49 @@ def _shared_pool(n_workers: int) -> ThreadPoolExecutor:
 
 def run_tasks(tasks: Iterator[Callable[[], None]], n_threads: int) -> None:
     """Run the tasks on ``n_threads`` threads: the caller and ``n_threads - 1`` pool workers, each
-    taking the next task when done with one (a thread slowed by another process takes fewer)."""
+    taking the next task when done with one (a thread slowed by another process takes fewer).
+
+    The caller returns once every task taken has finished: it does not wait for a helper that the
+    OS has not started yet (with the other core busy that wait was a time slice of the other
+    process); a helper starting late finds no task left and returns without touching anything."""
     if n_threads == 1:
         for task in tasks:
             task()
         return
-    lock, errors, caller = threading.Lock(), [], threading.current_thread()
+    cond, errors, caller = threading.Condition(), [], threading.current_thread()
+    count = {"taken": 0, "done": 0}
 
     def runner() -> None:
-        # Torch is at one thread (torch_serial), but a pool thread's own OpenMP and MKL settings
-        # start at the default (all cores): without this its matmuls ran on a team of their own,
-        # whose threads spun after every call (measured: +40% CPU per view in later calls).
-        if threading.current_thread() is not caller:
-            torch.set_num_threads(1)
-        while not errors:
-            with lock:
-                task = next(tasks, None)
-            if task is None:
-                return
+        first = True
+        while True:
+            with cond:
+                task = None if errors else next(tasks, None)
+                if task is None:
+                    return
+                count["taken"] += 1
             try:
+                if first and threading.current_thread() is not caller:
+                    # Torch is at one thread (torch_serial), but a pool thread's own OpenMP and MKL
+                    # settings start at the default (all cores): without this its matmuls ran on a
+                    # team of their own, whose threads spun after every call (measured: +40% CPU
+                    # per view in later calls). Set within a task, so inside the caller's call.
+                    torch.set_num_threads(1)
+                first = False
                 task()
             except BaseException as err:  # noqa: BLE001 -- re-raised by the caller
-                errors.append(err)
+                with cond:
+                    errors.append(err)
+            finally:
+                with cond:
+                    count["done"] += 1
+                    cond.notify_all()
 
-    helpers = [_shared_pool(n_threads - 1).submit(runner) for _ in range(n_threads - 1)]
-    runner()
-    for h in helpers:
-        h.result()
+    pool = _shared_pool(n_threads - 1)
+    for _ in range(n_threads - 1):
+        pool.submit(runner)
+    runner()  # returns when no task is left (or one failed): none can be taken after this
+    with cond:
+        cond.wait_for(lambda: count["done"] == count["taken"])
     if errors:
         raise errors[0]
 
