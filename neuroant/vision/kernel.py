@@ -341,6 +341,7 @@ def torch_serial() -> _TorchSerial:
     """
     return _SERIAL
 
+
 class _EngineSerial:
     """torch and the vision layer both at one thread while a walk engine loop runs (see :func:`engine_serial`)."""
 
