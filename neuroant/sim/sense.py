@@ -76,16 +76,11 @@ def _read_views(mb, amp: torch.Tensor, idx: torch.Tensor, li: torch.Tensor, B: i
         r_all[:, 1:].index_put_((li,), amp[n_view:].view(li.shape[0], V, n_vpn))
         novelty = _per_agent(mb, r_all, mb.novelty, check=False)
         return novelty[:, 0], novelty[:, 1:], r_all[:, 1:]
-    # every agent reading (the common case): the rendered rows are already in agent order
-    r_vpn = amp[:B] if n_view == B else torch.zeros(B, n_vpn, dtype=amp.dtype).index_put_((idx,), amp[:n_view])
+    r_vpn = torch.zeros(B, n_vpn, dtype=amp.dtype).index_put_((idx,), amp[:n_view])
     r_mbon = _per_agent(mb, r_vpn, mb.novelty, check=False)
     if bool(learn.any()):
         mb.learn(r_vpn.detach(), learn)
-    probe_amp = amp[n_view:].view(li.shape[0], V, n_vpn)
-    if li.shape[0] == B:
-        r_vpn_p = probe_amp
-    else:
-        r_vpn_p = torch.zeros(B, V, n_vpn, dtype=amp.dtype).index_put_((li,), probe_amp)
+    r_vpn_p = torch.zeros(B, V, n_vpn, dtype=amp.dtype).index_put_((li,), amp[n_view:].view(li.shape[0], V, n_vpn))
     probes = _per_agent(mb, r_vpn_p, mb.novelty, check=False) if li.shape[0] else torch.zeros(B, V, dtype=r_mbon.dtype)
     return r_mbon, probes, r_vpn_p
 
