@@ -36,6 +36,9 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--params", default=None, help="comma-separated constants, as neuroant fit's --params")
     p.add_argument("--walks", type=int, default=None, help="walks 1..K")
     p.add_argument("--agents", type=int, default=None, help="agents a simulation")
+    p.add_argument(
+        "--batch", type=int, default=None, help="simulations walked as one batch of agents (speed only; default 16)"
+    )
     p.add_argument("--simulations", type=int, default=None, help="training simulations (more with --resume: extend)")
     p.add_argument("--world", default=None, help="'default' (procedural), 'empty' or a world file")
     p.add_argument("--seed", type=int, default=None, help="seed of the prior draws, populations and training")
@@ -75,6 +78,7 @@ def settings_from_args(args: argparse.Namespace):
         params=args.params,
         walks=args.walks,
         agents=args.agents,
+        batch=args.batch,
         simulations=args.simulations,
         calibration=args.calibration,
         recovery=args.recovery,

@@ -139,10 +139,19 @@ def usable_columns(x: np.ndarray) -> list[int]:
     return [int(j) for j in np.flatnonzero(np.isfinite(sd) & (sd > 1e-12 * (1 + np.abs(np.nanmean(x, axis=0)))))]
 
 
+def _network_builder(builder: dict, prior: Prior):
+    """``posterior_nn`` of ``builder``; the prior's box is its support when theta is mapped to the real line."""
+    from sbi.neural_nets import posterior_nn
+
+    from fit.infer.settings import THETA_TRANSFORM
+
+    extra = {"x_dist": prior.box_uniform()} if builder.get("z_score_theta") == THETA_TRANSFORM else {}
+    return posterior_nn(**builder, **extra)
+
+
 def train(prior: Prior, z: np.ndarray, x: np.ndarray, builder: dict, training: dict, seed: int) -> Estimator:
     """NPE on ``z (n, P)`` (prior coordinates) and ``x (n, D)``; simulations with a NaN summary are dropped."""
     from sbi.inference import NPE
-    from sbi.neural_nets import posterior_nn
 
     ok = np.isfinite(x).all(1)
     if ok.sum() < 10:
@@ -153,7 +162,10 @@ def train(prior: Prior, z: np.ndarray, x: np.ndarray, builder: dict, training: d
     with seeded(seed), one_thread(), warnings.catch_warnings():
         warnings.simplefilter("ignore")
         npe = NPE(
-            prior=prior.box_uniform(), density_estimator=posterior_nn(**builder), show_progress_bars=False, **_no_logs()
+            prior=prior.box_uniform(),
+            density_estimator=_network_builder(builder, prior),
+            show_progress_bars=False,
+            **_no_logs(),
         )
         net = npe.append_simulations(theta, xs).train(**training)
         summary = dict(getattr(npe, "summary", None) or npe._summary)  # epochs, losses (property since sbi 0.25)
@@ -209,7 +221,6 @@ def load(out_dir: str | Path) -> Estimator:
     safetensors (never a pickle). Any mismatch is an :class:`EstimatorError` naming the file."""
     from safetensors import SafetensorError
     from safetensors.torch import load_file
-    from sbi.neural_nets import posterior_nn
 
     out = Path(out_dir)
     weights, sidecar = out / WEIGHTS, out / SIDECAR
@@ -237,11 +248,12 @@ def load(out_dir: str | Path) -> Estimator:
     prior = Prior.from_dict(meta["prior"])
     cols = [int(c) for c in meta["columns"]]
     gen = torch.Generator().manual_seed(0)  # placeholder data for the shapes only (its statistics are overwritten)
-    theta0 = torch.rand(64, prior.dim, generator=gen)
+    theta0 = torch.rand(64, prior.dim, generator=gen)  # inside the prior's box (the unconstrained map needs it)
+    lo, hi = (torch.tensor(v, dtype=torch.float32) for v in (prior.z_low, prior.z_high))
     x0 = torch.rand(64, len(cols), generator=gen)
     with seeded(0), warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        net = posterior_nn(**meta["builder"])(theta0, x0)
+        net = _network_builder(meta["builder"], prior)(theta0 * (hi - lo) + lo, x0)
     try:
         net.load_state_dict(state, strict=True)
     except RuntimeError as e:

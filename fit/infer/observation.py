@@ -8,14 +8,21 @@ from dataclasses import dataclass
 import numpy as np
 
 from fit.infer.settings import InferSettings, InferSettingsError
-from fit.infer.simulator import OBSERVATION, SimulatorSpec, population_seed, simulate_population, summarise
+from fit.infer.simulator import (
+    OBSERVATION,
+    SimulatorSpec,
+    population_seed,
+    select_moments,
+    simulate_population,
+    summarise,
+)
 
 DEFAULT_STATISTICS = ("max_distance_m", "area_m2")
 
 
 @dataclass
 class Observation:
-    """The data: summary ``x (D,)``, per walk and statistic bands ``(K, S, 2)``, the statistics,
+    """The data: summary ``x (D,)`` (the settings' moments), per walk and statistic bands ``(K, S, 2)``, the statistics,
     the field's per-walk values (tracks) and where it came from."""
 
     x: np.ndarray
@@ -57,7 +64,7 @@ def observe(settings: InferSettings, prior, model) -> Observation:
         m, sd = x.reshape(K, len(statistics), 2)[..., 0], x.reshape(K, len(statistics), 2)[..., 1]
         field_values = {(k + 1, s): per_agent[k, j] for k in range(K) for j, s in enumerate(statistics)}
         return Observation(
-            x,
+            select_moments(x, settings.moments),
             np.stack([m - sd, m + sd], -1),
             statistics,
             "synthetic (infer.truth)",
@@ -80,14 +87,21 @@ def observe(settings: InferSettings, prior, model) -> Observation:
         counts = targets.n_ants or {}  # targets_from_tracks always counts the ants
         n_ants = {k: counts[k] for k in range(1, K + 1)}
         return Observation(
-            x, bands, statistics, str(settings.trajectories), True, field_values, rows=rows, n_ants=n_ants
+            select_moments(x, settings.moments),
+            bands,
+            statistics,
+            str(settings.trajectories),
+            True,
+            field_values,
+            rows=rows,
+            n_ants=n_ants,
         )
     from neuroant.analysis.targets import load_targets
 
     shipped = load_targets(settings.targets or None)
     statistics = tuple(settings.statistics) or tuple(shipped.statistics)
     x, bands = _stat_arrays(shipped, statistics, K, shipped.path)
-    return Observation(x, bands, statistics, str(shipped.path), False)
+    return Observation(select_moments(x, settings.moments), bands, statistics, str(shipped.path), False)
 
 
 def simulator_spec(settings: InferSettings, statistics, model, prior) -> SimulatorSpec:
@@ -99,4 +113,5 @@ def simulator_spec(settings: InferSettings, statistics, model, prior) -> Simulat
         model=model.to_dict(),
         world=settings.world or "default",
         world_seed=settings.world_seed,
+        moments=tuple(settings.moments),
     )

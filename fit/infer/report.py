@@ -148,17 +148,21 @@ def _cost(t: dict, where: str) -> list[str]:
     return ["## Cost", "", cost, "", plain, ""]
 
 
+_MOMENT_WORDS = {"mean": "mean", "sd": "s.d."}
+
+
 def write_report(result, settings, prior, obs, est, where: str):
     """``report.md`` in ``result.out_dir``: every section the run produced; ``where``: where the simulations ran."""
     lines = [
         "# Posterior of the Learning-Vector constants (neural posterior estimation)",
         "",
         (
-            f"Data: {obs.source}; statistics per walk (mean and s.d. over ants/agents): "
-            f"{', '.join(obs.statistics)}; walks 1..{settings.walks}."
+            f"Data: {obs.source}; statistics per walk ({' and '.join(_MOMENT_WORDS[m] for m in settings.moments)} "
+            f"over ants/agents): {', '.join(obs.statistics)}; walks 1..{settings.walks}."
         ),
         (
-            f"Simulator: {settings.agents} agents x {settings.walks} walks a simulation on the batched engine, "
+            f"Simulator: {settings.agents} agents x {settings.walks} walks a simulation on the batched engine "
+            f"({settings.batch} simulations a batch), "
             f"world {settings.world!r}, exact measures. {est.info.get('n_train')} training simulations "
             f"({est.info.get('n_dropped_nonfinite')} dropped: non-finite summaries), "
             f"estimator sbi NPE `{est.builder['model']}` ({est.builder['hidden_features']} hidden, "

@@ -172,6 +172,7 @@ class InferRun:
             self.workers,
             self.progress,
             scheduler=self.scheduler,
+            batch=self.settings.batch,
         )
 
 
@@ -211,7 +212,16 @@ def _simulate_training(run: InferRun) -> dict:
     had = store.load() if run.resume else 0
     t0 = time.perf_counter()
     train = fill(
-        store, run.spec, run.prior, run.settings.seed, TRAIN, n, run.workers, run.progress, scheduler=run.scheduler
+        store,
+        run.spec,
+        run.prior,
+        run.settings.seed,
+        TRAIN,
+        n,
+        run.workers,
+        run.progress,
+        scheduler=run.scheduler,
+        batch=run.settings.batch,
     )
     new = n - min(had, n)
     run.timings.update(
@@ -405,6 +415,7 @@ def _predictive(run: InferRun, z: np.ndarray) -> dict:
             progress=run.progress,
             desc="predictive",
             scheduler=run.scheduler,
+            batch=settings.batch,
         )
         np.savez(
             out / "predictive.npz", per_agent=per_agent, z=z[:M], statistics=np.array(obs.statistics), key=np.array(key)

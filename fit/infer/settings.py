@@ -25,8 +25,13 @@ from neuroant.config import ConfigError, ModelConfig
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 DEFAULT = CONFIGS / "infer.toml"
 QUICK = CONFIGS / "infer_quick.toml"
-MODELS = ("maf", "nsf", "mdn", "made")
+MODELS = ("maf", "nsf", "mdn", "made", "zuko_maf", "zuko_nsf")
 Z_SCORES = ("independent", "structured", "none")
+# theta only: sbi maps the prior's box onto the real line before the flow (zuko flows and mdn): no
+# posterior mass outside the prior, so no rejection sampling
+THETA_TRANSFORM = "transform_to_unconstrained"
+UNCONSTRAINED_MODELS = ("zuko_maf", "zuko_nsf", "mdn")
+MOMENTS = ("mean", "sd")  # a summary's moments per walk and statistic, in this order
 STATISTICS = ("max_distance_m", "area_m2", "tortuosity_rad", "n_scans", "n_steps")
 
 
@@ -52,9 +57,17 @@ class EstimatorSettings:
     def __post_init__(self) -> None:
         if self.model not in MODELS:
             raise InferSettingsError(f"estimator.model = {self.model!r} must be one of {list(MODELS)}")
-        for n in ("z_score_x", "z_score_theta"):
-            if getattr(self, n) not in Z_SCORES:
-                raise InferSettingsError(f"estimator.{n} = {getattr(self, n)!r} must be one of {list(Z_SCORES)}")
+        if self.z_score_x not in Z_SCORES:
+            raise InferSettingsError(f"estimator.z_score_x = {self.z_score_x!r} must be one of {list(Z_SCORES)}")
+        if self.z_score_theta not in (*Z_SCORES, THETA_TRANSFORM):
+            raise InferSettingsError(
+                f"estimator.z_score_theta = {self.z_score_theta!r} must be one of {[*Z_SCORES, THETA_TRANSFORM]}"
+            )
+        if self.z_score_theta == THETA_TRANSFORM and self.model not in UNCONSTRAINED_MODELS:
+            raise InferSettingsError(
+                f"estimator.z_score_theta = {THETA_TRANSFORM!r} needs estimator.model in "
+                f"{list(UNCONSTRAINED_MODELS)} (sbi implements it there), not {self.model!r}"
+            )
         for n in ("hidden_features", "num_transforms", "training_batch_size", "stop_after_epochs", "max_num_epochs"):
             v = getattr(self, n)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -93,6 +106,7 @@ class InferSettings:
     params: list = field(default_factory=lambda: ["D_*"])
     walks: int = 4
     agents: int = 8
+    batch: int = 16  # simulations walked as one batch of agents (speed only: the results do not change)
     simulations: int = 500
     calibration: int = 200
     calibration_samples: int = 200
@@ -107,6 +121,8 @@ class InferSettings:
     targets: str = ""
     trajectories: str = ""
     statistics: list = field(default_factory=list)  # empty: the data's (targets: max distance, area)
+    # per walk and statistic, the moments over ants the inference compares: "mean" and/or "sd"
+    moments: list = field(default_factory=lambda: ["mean"])
     truth: dict = field(default_factory=dict)  # synthetic data: the observation simulated at these values
     gradient_fit: str = ""  # a `neuroant fit` output folder (summary.json): its estimate is marked
     track_step_m: float = 0.0
@@ -120,6 +136,7 @@ class InferSettings:
         mins = {
             "walks": 1,
             "agents": 2,
+            "batch": 1,
             "simulations": 20,
             "calibration": 0,
             "calibration_samples": 10,
@@ -139,6 +156,14 @@ class InferSettings:
         if not isinstance(self.params, list) or not self.params or not all(isinstance(p, str) for p in self.params):
             raise InferSettingsError(f"infer.params = {self.params!r} must be a non-empty list of parameter names")
         self._check_learning_curve()
+        if isinstance(self.moments, str):
+            self.moments = [m.strip() for m in self.moments.split(",") if m.strip()]
+        ok = isinstance(self.moments, list) and self.moments and all(m in MOMENTS for m in self.moments)
+        if not ok or len(set(self.moments)) != len(self.moments):
+            raise InferSettingsError(
+                f"infer.moments = {self.moments!r} must be a non-empty list of distinct moments from {list(MOMENTS)}"
+            )
+        self.moments = [m for m in MOMENTS if m in self.moments]  # the summaries' order
         bad = [s for s in self.statistics if s not in STATISTICS]
         if bad:
             raise InferSettingsError(f"infer.statistics: {bad[0]!r} is not one of {list(STATISTICS)}")

@@ -5,7 +5,8 @@ engine (:func:`neuroant.sim.walks.run_learning_walks`) with the constants ``x`` 
 model by ``neuroant fit``'s own :meth:`fit.params.FitParameters.to_config`, measured exactly
 (:func:`neuroant.analysis.measures.walk_table`: maximum distance, union area, tortuosity, scans,
 steps). Its summary statistics are, per walk ``k`` and statistic ``s``, the mean and s.d. (ddof 1)
-over the agents: ``x (K * S * 2,)`` ordered walk, statistic, (mean, sd) -- the shape of the targets.
+over the agents: ``x (K * S * M,)`` ordered walk, statistic, moment (``moments``: mean, and sd
+unless left out) -- the shape of the targets.
 
 Simulation ``i`` of stream ``s`` draws its constants from the prior and its population seed from
 ``numpy.random.default_rng([seed, s, i])``, so it is the same whatever the order, the workers or
@@ -31,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from fit.infer.settings import MOMENTS
 from neuroant.errors import NeuroantError
 
 LOG = logging.getLogger("neuroant.fit.infer")
@@ -56,6 +58,7 @@ class SimulatorSpec:
     model: dict
     world: str
     world_seed: int
+    moments: tuple = MOMENTS
 
     def key(self) -> str:
         """A digest of everything that shapes a simulation (and, for a file world, its bytes)."""
@@ -66,7 +69,7 @@ class SimulatorSpec:
         return hashlib.sha256(json.dumps(d, sort_keys=True, default=list).encode()).hexdigest()
 
     def x_names(self) -> list[str]:
-        return [f"LW{k + 1}.{s}.{m}" for k in range(self.walks) for s in self.statistics for m in ("mean", "sd")]
+        return [f"LW{k + 1}.{s}.{m}" for k in range(self.walks) for s in self.statistics for m in self.moments]
 
 
 # ---- one simulation ------------------------------------------------------------------------------
@@ -92,27 +95,66 @@ def _state(spec: SimulatorSpec):
         return _STATE[key]
 
 
-def simulate_population(spec: SimulatorSpec, x: Sequence[float] | np.ndarray, pop_seed: int) -> np.ndarray:
-    """``(K, S, N)`` the exact measures of every agent's walks at constants ``x (P,)`` (natural units)."""
+def simulate_populations(spec: SimulatorSpec, xs: np.ndarray, pop_seeds: Sequence[int]) -> np.ndarray:
+    """``(M, K, S, N)`` the exact measures of ``M`` populations, population ``i`` at constants
+    ``xs[i] (P,)`` (natural units) seeded by ``pop_seeds[i]``, walked as one batch of ``M N`` agents.
+
+    Population ``i`` is wired and keyed from its own seed exactly as
+    :func:`neuroant.sim.walks.run_learning_walks` does for ``N`` agents alone, and its constants
+    enter as per-agent values (Learning-Vector constants ``(B,)``, the per-walk table ``(K, B)``).
+    The engine is batch-invariant and these maps are elementwise, so each population's walks are
+    those it walks alone, whatever it is batched with (a test checks it bit for bit); one batch
+    amortises the engine's per-step cost over the populations (about 5x cheaper at 16 x 8 agents).
+    """
     import torch
 
     from neuroant.analysis import measures
+    from neuroant.brain import MushroomBody
+    from neuroant.brain.build import build_brain, build_learning_vector
+    from neuroant.sim import random as rng
+    from neuroant.sim.policies import WalkValues
     from neuroant.sim.walks import run_learning_walks
 
     config, eye, params = _state(spec)
-    cfg = params.to_config(torch.tensor([float(v) for v in x], dtype=torch.float64), config)
-    res, _ = run_learning_walks(cfg, eye, spec.agents, seed=int(pop_seed))
-    rows = measures.walk_table(res.records)
-    out = np.full((spec.walks, len(spec.statistics), spec.agents), np.nan)
-    for r in rows:
+    xs = np.asarray(xs, dtype=np.float64).reshape(len(pop_seeds), -1)
+    M, N, K = xs.shape[0], spec.agents, spec.walks
+    mbs, keys, tables, constants = [], [], [], []
+    for x, seed in zip(xs, pop_seeds):
+        gen = torch.Generator().manual_seed(int(seed))  # the draws' order of run_learning_walks: wiring, then keys
+        mbs.append(MushroomBody(n_agents=N, generator=gen, config=config.mushroom_body))
+        keys.append(rng.agent_keys(N, gen))
+        table, lv = params.assign(torch.tensor(x, dtype=torch.float64), config, K)
+        tables.append(table)
+        constants.append(lv)
+    per_agent = {f: torch.stack([getattr(t, f) for t in tables], 1).repeat_interleave(N, 1) for f in WalkValues._fields}
+    lv_values = {n: torch.stack([c[n] for c in constants]).repeat_interleave(N) for n in constants[0]}
+    brain = build_brain(
+        config, mb=MushroomBody.concat(mbs), lv=build_learning_vector(config).with_agent_constants(lv_values)
+    )
+    res, _ = run_learning_walks(config, eye, M * N, brain=brain, keys=torch.cat(keys), values=WalkValues(**per_agent))
+    out = np.full((M, K, len(spec.statistics), N), np.nan)
+    for r in measures.walk_table(res.records):
+        m, a = divmod(int(r["agent"]), N)
         for j, s in enumerate(spec.statistics):
-            out[r["walk"] - 1, j, r["agent"]] = float(r[s])
+            out[m, r["walk"] - 1, j, a] = float(r[s])
     return out
 
 
-def summarise(per_agent: np.ndarray) -> np.ndarray:
-    """``(K, S, N)`` measures -> ``(K * S * 2,)`` per walk and statistic the mean and s.d. (ddof 1)
-    over the agents with finite values (NaN where fewer than two)."""
+def simulate_population(spec: SimulatorSpec, x: Sequence[float] | np.ndarray, pop_seed: int) -> np.ndarray:
+    """``(K, S, N)`` the exact measures of every agent's walks at constants ``x (P,)`` (natural units)."""
+    return simulate_populations(spec, np.asarray([x], dtype=np.float64), [pop_seed])[0]
+
+
+def select_moments(x: np.ndarray, moments: Sequence[str]) -> np.ndarray:
+    """``(..., K * S * 2)`` summaries (mean, sd) -> ``(..., K * S * M)`` with only ``moments``."""
+    x = np.asarray(x)
+    idx = [MOMENTS.index(m) for m in moments]
+    return x.reshape(*x.shape[:-1], -1, 2)[..., idx].reshape(*x.shape[:-1], -1)
+
+
+def summarise(per_agent: np.ndarray, moments: Sequence[str] = MOMENTS) -> np.ndarray:
+    """``(K, S, N)`` measures -> ``(K * S * M,)`` per walk and statistic the mean and s.d. (ddof 1)
+    over the agents with finite values (NaN where fewer than two), the ``moments`` kept."""
     finite = np.isfinite(per_agent)
     n = finite.sum(-1)
     v = np.where(finite, per_agent, 0.0)
@@ -120,7 +162,7 @@ def summarise(per_agent: np.ndarray) -> np.ndarray:
         mean = v.sum(-1) / n
         var = (np.where(finite, (per_agent - mean[..., None]) ** 2, 0.0)).sum(-1) / (n - 1)
     mean, sd = np.where(n >= 2, mean, np.nan), np.where(n >= 2, np.sqrt(var), np.nan)
-    return np.stack([mean, sd], -1).reshape(-1)
+    return select_moments(np.stack([mean, sd], -1).reshape(-1), moments)
 
 
 def draw(prior, seed: int, stream: int, index: int) -> tuple[np.ndarray, int]:
@@ -133,20 +175,27 @@ def population_seed(seed: int, stream: int, index: int) -> int:
     return int(np.random.default_rng([seed, stream, index]).integers(0, 2**31 - 1))
 
 
-def _task(spec_json: str, x: list, pop_seed: int, keep_agents: bool):
-    """What a worker runs: one simulation -> (summary, per-agent measures or None, wall seconds)."""
+def _task(spec_json: str, xs: list, pop_seeds: list, keep_agents: bool):
+    """What a worker runs: a chunk of simulations as one batch -> per simulation (summary,
+    per-agent measures or None, (wall s, CPU s): the chunk's divided evenly)."""
     from neuroant.experiments.executor import single_thread
 
     single_thread()
     t0, c0 = time.perf_counter(), time.process_time()
     d = json.loads(spec_json)
-    spec = SimulatorSpec(**{**d, "names": tuple(d["names"]), "statistics": tuple(d["statistics"])})
-    per_agent = simulate_population(spec, x, pop_seed)
-    return (
-        summarise(per_agent),
-        (per_agent if keep_agents else None),
-        (time.perf_counter() - t0, time.process_time() - c0),
-    )
+    spec = SimulatorSpec(**{**d, **{k: tuple(d[k]) for k in ("names", "statistics", "moments")}})
+    per_agent = simulate_populations(spec, np.asarray(xs, dtype=np.float64), pop_seeds)
+    seconds = ((time.perf_counter() - t0) / len(xs), (time.process_time() - c0) / len(xs))
+    return [(summarise(p, spec.moments), (p if keep_agents else None), seconds) for p in per_agent]
+
+
+def _chunks(jobs: Sequence[tuple[int, np.ndarray, int]], batch: int) -> list[tuple[list, list, list]]:
+    """``jobs`` in chunks of at most ``batch``: (indices, constants, population seeds)."""
+    jobs = list(jobs)
+    return [
+        ([i for i, _, _ in c], [[float(v) for v in x] for _, x, _ in c], [int(s) for _, _, s in c])
+        for c in (jobs[k : k + batch] for k in range(0, len(jobs), batch))
+    ]
 
 
 def run_many(
@@ -158,48 +207,58 @@ def run_many(
     progress: bool = False,
     desc: str = "simulations",
     scheduler: Any = None,
+    batch: int = 1,
 ) -> None:
     """Run ``jobs`` = ``(index, x natural (P,), population seed)``; ``on_done(index, summary, per_agent,
     (wall_s, cpu_s))`` as each finishes (in completion order; every result is keyed by its index, so
-    the outputs do not depend on the order). ``scheduler`` (a Dask address ``tcp://HOST:8786``, Client
-    or cluster): on its workers; else ``workers`` > 1: a spawn-started pool of one-thread processes
-    (:func:`neuroant.experiments.executor.make_executor`); 1: this process."""
+    the outputs do not depend on the order). ``batch``: simulations walked as one batch of agents
+    (:func:`simulate_populations`; at most an equal share of the jobs per worker, so no worker idles
+    at the end; the results do not depend on it). ``scheduler`` (a Dask address
+    ``tcp://HOST:8786``, Client or cluster): on its workers; else ``workers`` > 1: a spawn-started
+    pool of one-thread processes (:func:`neuroant.experiments.executor.make_executor`); 1: this
+    process."""
     from tqdm.auto import tqdm
 
     spec_json = json.dumps(asdict(spec), default=list)
+    share = -(-len(jobs) // max(1, workers))
+    chunks = _chunks(jobs, max(1, min(int(batch), share)))
     bar = tqdm(total=len(jobs), desc=desc, disable=not progress, leave=False)
+
+    def finished(indices, results):
+        for i, r in zip(indices, results):
+            on_done(i, *r)
+        bar.update(len(indices))
+
     try:
         if workers <= 1 and scheduler is None:
-            for i, x, s in jobs:
-                on_done(i, *_task(spec_json, [float(v) for v in x], s, keep_agents))
-                bar.update()
+            for indices, xs, seeds in chunks:
+                finished(indices, _task(spec_json, xs, seeds, keep_agents))
             return
-        _run_pool(spec_json, jobs, workers, scheduler, on_done, keep_agents, bar)
+        _run_pool(spec_json, chunks, workers, scheduler, finished, keep_agents)
     finally:
         bar.close()
 
 
-def _run_pool(spec_json: str, jobs, workers: int, scheduler: Any, on_done, keep_agents: bool, bar) -> None:
-    """:func:`run_many` on an executor: at most two tasks a local worker in flight (Dask: all at once,
+def _run_pool(spec_json: str, chunks, workers: int, scheduler: Any, finished, keep_agents: bool) -> None:
+    """:func:`run_many` on an executor: at most two chunks a local worker in flight (Dask: all at once,
     its scheduler places them); Ctrl-C or a failure stops the workers."""
     from concurrent.futures import FIRST_COMPLETED, Future, wait
 
     from neuroant.experiments.executor import make_executor, slots
 
-    pending = list(jobs)[::-1]
+    pending = list(chunks)[::-1]
     with make_executor(workers, scheduler) as ex:
         cap = slots(ex)
         in_flight = len(pending) if cap is None else 2 * cap
-        running: dict[Future, int] = {}
+        running: dict[Future, list] = {}
         try:
             while pending or running:
                 while pending and len(running) < in_flight:
-                    i, x, s = pending.pop()
-                    running[ex.submit(_task, spec_json, [float(v) for v in x], s, keep_agents)] = i
+                    indices, xs, seeds = pending.pop()
+                    running[ex.submit(_task, spec_json, xs, seeds, keep_agents)] = indices
                 done, _ = wait(running, return_when=FIRST_COMPLETED)
                 for f in done:
-                    on_done(running.pop(f), *f.result())
-                    bar.update()
+                    finished(running.pop(f), f.result())
         except BaseException:
             ex.terminate()
             raise
@@ -289,6 +348,7 @@ def fill(
     progress: bool = False,
     save_every: int = 20,
     scheduler: Any = None,
+    batch: int = 1,
 ) -> dict:
     """Simulate the indices ``0..n-1`` of ``stream`` the store lacks, saving as they come (a Ctrl-C
     keeps what finished); returns :meth:`SimulationStore.first` ``(n)``."""
@@ -310,7 +370,9 @@ def fill(
     if jobs:
         LOG.info("%s: %d simulation(s) to run (%d stored)", store.path.name, len(jobs), n - len(jobs))
         try:
-            run_many(spec, jobs, workers, done, progress=progress, desc=store.path.stem, scheduler=scheduler)
+            run_many(
+                spec, jobs, workers, done, progress=progress, desc=store.path.stem, scheduler=scheduler, batch=batch
+            )
         finally:
             store.save()
     return store.first(n)

@@ -36,10 +36,14 @@ built-in cues, registered here next to their offset maps, declare the paper's: o
 ``weight_o_gain``; PI ``scale_pi``, ``pi_slope``, ``weight_pi_base``; vision ``scale_v``,
 ``window_k``, ``window_init_mean``, ``weight_v_gain``). Every constant named in ``config.fitted``
 is an ``nn.Parameter``, the others are buffers; ``rotation_sign`` is a buffer, the window size an int.
+A constant is one value for every agent (0-d) or, after :meth:`LearningVector.with_agent_constants`,
+one per agent ``(B,)`` (a batch of populations at different constants: the inference's simulator);
+every map above is elementwise in it.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 from typing import NamedTuple
 
@@ -327,6 +331,30 @@ class LearningVector(nn.Module):
         self.visual_index = visual[0] if visual else None
         self.cue_names = tuple(c.name for c in self.cues)
 
+    def with_agent_constants(self, values: dict[str, torch.Tensor]) -> LearningVector:
+        """A copy of the layer whose constants ``values`` (name -> ``(B,)``) hold one value per agent.
+
+        The copy shares the cues and the ring; its constants are float64 buffers (no gradient: a
+        batch of populations, not a fit). The batch's agents must number ``B`` where it is used.
+        """
+        out = copy.copy(self)
+        out._buffers, out._parameters = dict(self._buffers), dict(self._parameters)
+        sizes = set()
+        for name, v in values.items():
+            if name not in self.constant_names:
+                raise LearningVectorError(
+                    f"with_agent_constants: {name!r} is not a constant of this layer ({list(self.constant_names)})"
+                )
+            v = torch.as_tensor(v, dtype=torch.float64).detach()
+            if v.dim() != 1:
+                raise LearningVectorError(f"with_agent_constants: {name} must be (B,), got {tuple(v.shape)}")
+            sizes.add(v.shape[0])
+            out._parameters.pop(name, None)
+            out._buffers[name] = v
+        if len(sizes) > 1:
+            raise LearningVectorError(f"with_agent_constants: the constants have different batch sizes {sorted(sizes)}")
+        return out
+
     def inputs(
         self,
         cues: dict,
@@ -359,7 +387,7 @@ class LearningVector(nn.Module):
         init = self.window_init_mean
         init = init.to(dtype=dtype or init.dtype, device=device or init.device)
         return LVState(
-            window=init.expand(batch, self.window).clone(),
+            window=init.reshape(-1, 1).expand(batch, self.window).clone(),  # 0-d or per agent (B,)
             n_observed=torch.zeros(batch, dtype=torch.int64, device=init.device),
         )
 

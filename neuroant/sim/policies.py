@@ -97,7 +97,8 @@ class WalkPolicy(Protocol):
 
 
 class WalkValues(NamedTuple):
-    """The per-walk table as ``(K,)`` float64 tensors (entries may require grad), walk k at index k - 1."""
+    """The per-walk table as ``(K,)`` float64 tensors (entries may require grad), walk k at index k - 1;
+    in the exact walks an entry may be ``(K, B)``, one value per agent (a batch of populations)."""
 
     max_distance_m: torch.Tensor
     kappa: torch.Tensor
@@ -153,7 +154,7 @@ class LearningWalk:
         config: the :class:`~neuroant.config.ModelConfig`.
         keys: ``(B,)`` per-agent random keys.
         planned, interval: ``(B,)`` int64 planned steps N_k and pirouette interval count_k.
-        values: the per-walk table (default: the config's).
+        values: the per-walk table (default: the config's), ``(K,)`` or per agent ``(K, B)``.
     """
 
     keep_graph = False

@@ -38,7 +38,7 @@ from neuroant.sim import compass as compasses
 from neuroant.sim import random as rng
 from neuroant.sim import snapshot_walks
 from neuroant.sim.driver import run
-from neuroant.sim.policies import LearningWalk
+from neuroant.sim.policies import LearningWalk, WalkValues
 from neuroant.sim.records import (
     SimError,
     WalkRecord,
@@ -131,6 +131,7 @@ def learning_walk(
     planned: torch.Tensor,
     interval: torch.Tensor,
     on_step: Callable[[int], None] | None = None,
+    values: WalkValues | None = None,
 ) -> WalkRecord:
     """Walk ``walk`` (0-based) of ``B = keys.shape[0]`` agents; the MB learns in place.
 
@@ -141,12 +142,24 @@ def learning_walk(
         keys: ``(B,)`` per-agent random keys.
         planned, interval: ``(B,)`` planned steps N_k and pirouette interval count_k.
         on_step: called with the number of agent-steps taken in each time step (progress bars).
+        values: the per-walk table, ``(K,)`` or per agent ``(K, B)`` (default: the config's).
     """
-    policy = LearningWalk(walk, config, keys, planned, interval)
+    policy = LearningWalk(walk, config, keys, planned, interval, values)
     eye = snapshot_walks.SharedRenderEye.wrap(eye, brain.nest, policy.senses)  # snapshot-walks: one render per step
     with torch.no_grad():
         trace = run(policy, brain, eye, on_step=on_step)
     return walk_record(trace, planned, brain.lv.cue_names)
+
+
+def _check_values(values: WalkValues | None, K: int, B: int) -> None:
+    if values is None:
+        return
+    if not isinstance(values, WalkValues):
+        raise SimError(f"values must be a WalkValues, got {type(values).__name__}")
+    for name, v in values._asdict().items():
+        if not isinstance(v, torch.Tensor) or tuple(v.shape) not in ((K,), (K, B)):
+            got = tuple(v.shape) if isinstance(v, torch.Tensor) else type(v).__name__
+            raise SimError(f"values.{name} must be ({K},) or ({K}, {B}) (walks, agents), got {got}")
 
 
 def run_learning_walks(
@@ -158,6 +171,7 @@ def run_learning_walks(
     keys: torch.Tensor | None = None,
     eye_for_walk: Callable[[int], WorldView] | None = None,
     progress: bool = False,
+    values: WalkValues | None = None,
 ) -> tuple[LearningWalkResult, Brain]:
     """``config.walks.n_walks`` learning walks of ``n_agents`` agents; the MB carries over.
 
@@ -166,6 +180,8 @@ def run_learning_walks(
         brain, keys: pass both to continue an existing population (or to run a subset of one).
         eye_for_walk: optional per-walk eye (e.g. the panorama rotated after walk 1).
         progress: show a tqdm progress bar of agent-steps.
+        values: the per-walk table D_k, kappa_k, sigma_k, p_k, rho_k (default: the config's), each
+            ``(K,)`` or, for agents at different values (a batch of populations), ``(K, n_agents)``.
 
     Returns:
         The records and per-walk MB snapshots, and the brain after the last walk.
@@ -179,6 +195,7 @@ def run_learning_walks(
         keys = rng.agent_keys(n_agents, gen)
     if keys.shape[0] != n_agents:
         raise ValueError(f"keys has {keys.shape[0]} agents, expected {n_agents}")
+    _check_values(values, config.walks.n_walks, n_agents)
     if brain.nest is None:  # snapshot-walks: the nest-facing memory learns along the walks
         brain.nest = snapshot_walks.walk_memory(config, eye_for_walk(0) if eye_for_walk is not None else eye, keys)
 
@@ -193,7 +210,15 @@ def run_learning_walks(
             bar.total = (bar.total or 0) + int(planned.sum())
             bar.refresh()
         rec = learning_walk(
-            k, brain, walk_eye, config, keys, planned, interval, on_step=(bar.update if bar is not None else None)
+            k,
+            brain,
+            walk_eye,
+            config,
+            keys,
+            planned,
+            interval,
+            on_step=(bar.update if bar is not None else None),
+            values=values,
         )
         records.append(rec)
         snapshots.append(brain.mb.snapshot())
