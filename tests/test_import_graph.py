@@ -12,7 +12,7 @@ not statements and are not arrows.
 Floors, low to high (a module may import its own floor and any lower one):
 
 0. ``neuroant`` (its ``__init__``: the version), ``errors``, ``paths``, ``integrity``,
-   ``config``, ``config_io``, ``plugins``
+   ``config``, ``config_fields``, ``config_protocol``, ``config_io``, ``plugins``
 1. ``world``
 2. ``vision``
 3. ``brain``
@@ -40,6 +40,8 @@ FLOORS: list[tuple[str, ...]] = [
         "neuroant.paths",
         "neuroant.integrity",
         "neuroant.config",
+        "neuroant.config_fields",
+        "neuroant.config_protocol",
         "neuroant.config_io",
         "neuroant.plugins",
     ),

@@ -21,7 +21,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from neuroant.config import MAX_AGENTS, ConfigError, ModelConfig, config_field, section_from_dict
+from neuroant.config import MAX_AGENTS, ConfigError, ModelConfig
+from neuroant.config_fields import config_field, section_from_dict
 from neuroant.config_io import read_table
 
 #: Stage kinds an experiment can declare, in the order ``reproduce`` runs them.
