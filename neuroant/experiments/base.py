@@ -148,6 +148,36 @@ class RunOptions:
             scheduler=get("scheduler"),
         )
 
+    @classmethod
+    def from_call(
+        cls,
+        out_dir: str | Path,
+        world: str | None,
+        n_agents: int | None,
+        seed: int,
+        quick: bool,
+        resume: bool,
+        overwrite: bool,
+        config_path: str | Path | None,
+        progress: bool,
+        /,
+    ) -> RunOptions:
+        """The options every scripting call takes (``reproduce(...)``, ``run_ringtest(...)`` and their
+        ``prepare``), named as those functions name them (``n_agents``, ``config_path``); the callers pass
+        them by position, in this order. ``workers``, ``scheduler`` and ``eye_factory`` keep their defaults
+        (a caller sets those by name, with :func:`dataclasses.replace`)."""
+        return cls(
+            Path(out_dir),
+            world=world,
+            agents=n_agents,
+            seed=seed,
+            quick=quick,
+            resume=resume,
+            overwrite=overwrite,
+            config=config_path,
+            progress=progress,
+        )
+
 
 @dataclass(frozen=True)
 class StageSpec:

@@ -18,6 +18,7 @@ trajectories and agents :mod:`.files`'.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 from pathlib import Path
 from typing import Any
@@ -193,17 +194,7 @@ def prepare(
     overrides: dict[str, Any] | None = None,
 ) -> Setup:
     """:meth:`Reproduce.prepare` with the inputs as arguments: the checked setup and its runner."""
-    opts = RunOptions(
-        Path(out_dir),
-        world=world,
-        agents=n_agents,
-        seed=seed,
-        quick=quick,
-        resume=resume,
-        overwrite=overwrite,
-        config=config_path,
-        progress=progress,
-    )
+    opts = RunOptions.from_call(out_dir, world, n_agents, seed, quick, resume, overwrite, config_path, progress)
     return EXPERIMENT.prepare(opts, presets=presets, overrides=overrides)
 
 
@@ -250,17 +241,6 @@ def reproduce(
 
     Returns the metrics dict (also in ``metrics.json``).
     """
-    opts = RunOptions(
-        Path(out_dir),
-        world=world,
-        agents=n_agents,
-        seed=seed,
-        quick=quick,
-        resume=resume,
-        overwrite=overwrite,
-        config=config_path,
-        progress=progress,
-        workers=workers,
-        scheduler=scheduler,
-    )
+    opts = RunOptions.from_call(out_dir, world, n_agents, seed, quick, resume, overwrite, config_path, progress)
+    opts = dataclasses.replace(opts, workers=workers, scheduler=scheduler)
     return EXPERIMENT.run(opts, presets=presets, overrides=overrides, figures=figures)

@@ -51,6 +51,7 @@ rotations, margin), and for ``--quick`` reproduce's ``quick.toml`` then ``ringte
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -280,18 +281,8 @@ def prepare(
     conflict: ConflictSettings | str | Path | None = None,
 ) -> RingSetup:
     """:meth:`RingTest.prepare` with the inputs as arguments: the checked setup and its runner."""
-    opts = RunOptions(
-        Path(out_dir),
-        world=world,
-        agents=n_agents,
-        seed=seed,
-        quick=quick,
-        resume=resume,
-        overwrite=overwrite,
-        config=config_path,
-        progress=progress,
-        eye_factory=eye_factory,
-    )
+    opts = RunOptions.from_call(out_dir, world, n_agents, seed, quick, resume, overwrite, config_path, progress)
+    opts = dataclasses.replace(opts, eye_factory=eye_factory)
     return EXPERIMENT.prepare(opts, rotations_deg=rotations_deg, margin=margin, conflict=conflict)
 
 
@@ -338,18 +329,6 @@ def run_ringtest(
 
     Returns the metrics (also in ``ringtest.json``).
     """
-    opts = RunOptions(
-        Path(out_dir),
-        world=world,
-        agents=n_agents,
-        seed=seed,
-        quick=quick,
-        resume=resume,
-        overwrite=overwrite,
-        config=config_path,
-        progress=progress,
-        workers=workers,
-        scheduler=scheduler,
-        eye_factory=eye_factory,
-    )
+    opts = RunOptions.from_call(out_dir, world, n_agents, seed, quick, resume, overwrite, config_path, progress)
+    opts = dataclasses.replace(opts, workers=workers, scheduler=scheduler, eye_factory=eye_factory)
     return EXPERIMENT.run(opts, rotations_deg=rotations_deg, margin=margin, command=command, conflict=conflict)
