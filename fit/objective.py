@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -28,8 +29,9 @@ from fit.params import FitParameters
 from neuroant.analysis import measures, surrogates
 from neuroant.analysis.targets import Targets, TargetsError
 from neuroant.brain import MushroomBody
+from neuroant.brain.build import Brain
 from neuroant.config import ModelConfig
-from neuroant.sim.differentiable import RolloutOptions, build_population, rollout
+from neuroant.sim.differentiable import DiffWalk, RolloutOptions, build_population, rollout
 
 AREAS = ("union", "hull")
 
@@ -172,6 +174,20 @@ class Objective:
         return (z * z).sum() / (2.0 * len(self.statistics)), m, sd
 
     # ---- evaluation ----------------------------------------------------------------------------
+    def _rollout(self, brain: Brain, x_leaf: torch.Tensor, on_walk: Callable[[int, DiffWalk], None]) -> None:
+        """This rank's agents' walks with ``brain`` at values ``x_leaf (P,)``; ``on_walk(k, walk)`` after each."""
+        values, lv = self.params.assign(x_leaf, self.config, self.n_walks)
+        rollout(
+            self.config,
+            self.eye,
+            brain,
+            self.keys,
+            values=values,
+            lv_constants=lv,
+            options=self.options,
+            on_walk=on_walk,
+        )
+
     def __call__(self, x: torch.Tensor, grad: bool = True) -> Evaluation:
         """Loss (and with ``grad`` its gradient w.r.t. ``x (P,)``, summed over all ranks) at values ``x``."""
         t0 = time.perf_counter()
@@ -194,17 +210,7 @@ class Objective:
                     torch.autograd.backward(s_local, d_sums, retain_graph=True)
 
         with torch.set_grad_enabled(grad):
-            values, lv = self.params.assign(x_leaf, self.config, K)
-            rollout(
-                self.config,
-                self.eye,
-                brain,
-                self.keys,
-                values=values,
-                lv_constants=lv,
-                options=self.options,
-                on_walk=on_walk,
-            )
+            self._rollout(brain, x_leaf, on_walk)
         g = None
         if grad:
             g_local = x_leaf.grad if x_leaf.grad is not None else torch.zeros_like(x_leaf)
@@ -260,15 +266,5 @@ class Objective:
                     )
                     rows.append(torch.zeros_like(x_leaf) if g_x is None else g_x)
 
-        values, lv = self.params.assign(x_leaf, self.config, self.n_walks)
-        rollout(
-            self.config,
-            self.eye,
-            brain,
-            self.keys,
-            values=values,
-            lv_constants=lv,
-            options=self.options,
-            on_walk=on_walk,
-        )
+        self._rollout(brain, x_leaf, on_walk)
         return torch.cat(res), self.group.all_reduce_sum(torch.stack(rows))
