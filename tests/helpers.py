@@ -1,4 +1,5 @@
-"""Helpers shared by the test modules: a synthetic eye (no world, no rendering) and error measures."""
+"""Helpers shared by the test modules: a synthetic eye (no world, no rendering), a small landmark world's
+view, and error measures."""
 
 from __future__ import annotations
 
@@ -49,6 +50,29 @@ def same(a, b) -> bool:
         both_nan = torch.isnan(a) & torch.isnan(b)
         return bool((both_nan | (a == b)).all())
     return torch.equal(a, b)
+
+
+def pillar(x: float, y: float, w: float, h: float) -> list:
+    """Two upright triangles: a flat 'tree' of width ``w`` and height ``h`` facing the nest."""
+    ux, uy = -y / math.hypot(x, y) * w / 2, x / math.hypot(x, y) * w / 2
+    a, b = (x - ux, y - uy), (x + ux, y + uy)
+    return [
+        [[a[0], a[1], 0.0], [b[0], b[1], 0.0], [b[0], b[1], h]],
+        [[a[0], a[1], 0.0], [b[0], b[1], h], [a[0], a[1], h]],
+    ]
+
+
+def pillars_view():
+    """A ``WorldView`` (eye 1 cm high, exact renders) of six landmarks of different sizes around the
+    nest, 2.5-6 m away: every direction looks different."""
+    from neuroant.vision import WorldView
+    from neuroant.world import World
+
+    tris = []
+    for i, (r, h) in enumerate([(3.0, 1.5), (4.0, 0.6), (2.5, 2.5), (5.0, 1.0), (3.5, 0.3), (6.0, 3.0)]):
+        ang = 2 * math.pi * i / 6 + 0.3
+        tris += pillar(r * math.cos(ang), r * math.sin(ang), 0.4 + 0.3 * i, h)
+    return WorldView(World(torch.tensor(tris, dtype=torch.float64)), 0.01, 0.0)
 
 
 def require_c_kernel() -> None:

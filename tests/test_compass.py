@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 import torch
+from helpers import pillars_view
 
 from neuroant.brain.nest_memory import NestMemory, SnapshotMemory
 from neuroant.config import ModelConfig
@@ -18,27 +19,12 @@ from neuroant.sim.state import Senses
 from neuroant.sim.walks import Brain
 from neuroant.vision import VisionInputError, WorldView
 from neuroant.vision.panorama import LowResPanorama, resize
-from neuroant.world import World
-
-
-def _pillar(x: float, y: float, w: float, h: float) -> list:
-    """Two upright triangles: a flat 'tree' of width ``w`` and height ``h`` facing the nest."""
-    ux, uy = -y / math.hypot(x, y) * w / 2, x / math.hypot(x, y) * w / 2
-    a, b = (x - ux, y - uy), (x + ux, y + uy)
-    return [
-        [[a[0], a[1], 0.0], [b[0], b[1], 0.0], [b[0], b[1], h]],
-        [[a[0], a[1], 0.0], [b[0], b[1], h], [a[0], a[1], h]],
-    ]
 
 
 @pytest.fixture(scope="module")
 def eye() -> WorldView:
-    """A world of landmarks of different sizes around the nest: every direction looks different."""
-    tris = []
-    for i, (r, h) in enumerate([(3.0, 1.5), (4.0, 0.6), (2.5, 2.5), (5.0, 1.0), (3.5, 0.3), (6.0, 3.0)]):
-        ang = 2 * math.pi * i / 6 + 0.3
-        tris += _pillar(r * math.cos(ang), r * math.sin(ang), 0.4 + 0.3 * i, h)
-    return WorldView(World(torch.tensor(tris, dtype=torch.float64)), 0.01, 0.0)
+    """Landmarks of different sizes around the nest (:func:`helpers.pillars_view`): every direction looks different."""
+    return pillars_view()
 
 
 def test_a_rolled_panorama_is_the_rerendered_one(eye):
