@@ -101,7 +101,7 @@ _NAME_LISTS = {"fitted": "fittable constant", "cues": "cue"}
 
 def _check_scalar(path: str, value: Any, meta: dict) -> None:
     if isinstance(value, (int, float)) and not isinstance(value, bool):
-        if not math.isfinite(value):
+        if isinstance(value, float) and not math.isfinite(value):  # an int is finite (and may exceed a float)
             raise ConfigError(f"{path} = {value!r} is not finite")
         lo, hi = meta.get("min"), meta.get("max")
         if lo is not None and (value < lo or (meta.get("min_exclusive") and value == lo)):

@@ -139,3 +139,10 @@ def test_a_config_round_trips_through_toml(tmp_path):
     p = tmp_path / "c.toml"
     cfg.save(p)
     assert ModelConfig.from_file(p) == cfg
+
+
+def test_an_integer_beyond_any_float_is_refused_by_its_bound_not_an_overflow():
+    from neuroant.config import ConfigError, ModelConfig
+
+    with pytest.raises(ConfigError, match=r"mushroom_body.n_kc = 1000+ must be <= 100000"):
+        ModelConfig.from_dict({"mushroom_body": {"n_kc": 10**400}})

@@ -37,6 +37,11 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--walks", type=int, default=None, help="walks 1..K")
     p.add_argument("--agents", type=int, default=None, help="agents a simulation")
     p.add_argument(
+        "--moments",
+        default=None,
+        help="per walk and statistic, the moments over ants compared: 'mean' (default) or 'mean,sd'",
+    )
+    p.add_argument(
         "--batch", type=int, default=None, help="simulations walked as one batch of agents (speed only; default 16)"
     )
     p.add_argument("--simulations", type=int, default=None, help="training simulations (more with --resume: extend)")
@@ -79,6 +84,7 @@ def settings_from_args(args: argparse.Namespace):
         walks=args.walks,
         agents=args.agents,
         batch=args.batch,
+        moments=args.moments,
         simulations=args.simulations,
         calibration=args.calibration,
         recovery=args.recovery,

@@ -43,11 +43,11 @@ class InferSettingsError(ConfigError):
 class EstimatorSettings:
     """``sbi.neural_nets.posterior_nn`` builder arguments and ``NPE.train`` arguments."""
 
-    model: str = "maf"
+    model: str = "zuko_maf"
     hidden_features: int = 50
     num_transforms: int = 5
     z_score_x: str = "independent"
-    z_score_theta: str = "independent"
+    z_score_theta: str = THETA_TRANSFORM
     training_batch_size: int = 100
     learning_rate: float = 5e-4
     validation_fraction: float = 0.1
