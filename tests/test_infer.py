@@ -4,6 +4,8 @@ or a changed file is refused by name."""
 
 from __future__ import annotations
 
+import csv
+
 import json
 import pickle
 
@@ -252,6 +254,11 @@ def test_infer_command_runs_resumes_and_refuses_tracks_the_model_cannot_make(tmp
     cal = json.loads((out / "calibration.json").read_text())
     assert cal["n_simulations"] == 6 and set(cal["parameters"]["D_1"]["coverage"]) == {"50%", "90%"}
     assert "| D_1 |" in (out / "report.md").read_text() and "## Recovery" in (out / "report.md").read_text()
+    (row,) = list(csv.DictReader((out / "posterior_summary.csv").open()))
+    assert float(row["gradient_fit"]) == pytest.approx(0.15) and float(row["truth"]) == pytest.approx(0.2)
+    z = first[:, 0]  # the marks' quantiles: the fraction of draws below them (log-uniform prior: z = log x)
+    assert float(row["gradient_fit_quantile"]) == pytest.approx(np.mean(z < np.log(0.15)))
+    assert float(row["truth_quantile"]) == pytest.approx(np.mean(z < np.log(0.2)))
     rec = json.loads((out / "recovery.json").read_text())
     assert rec["datasets"] == 3 and rec["parameters"]["D_1"]["n"] == rec["used"]
     predictive = (out / "predictive.npz").read_bytes()

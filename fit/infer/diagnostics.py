@@ -29,6 +29,21 @@ class ObservationError(NeuroantError, ValueError):
     """The observed statistics lie outside what the model produces under the prior; the message names the file."""
 
 
+def mark_columns(rows: list[dict], prior, z: np.ndarray, marks: dict) -> list[dict]:
+    """``rows`` with, per mark (``name -> z (P,)``, e.g. the gradient fit's estimate), its value in
+    natural units and its posterior quantile (the fraction of draws below it: near 0 or 1, the
+    mark lies in a tail of the posterior). Column names: ``gradient_fit``, ``gradient_fit_quantile``."""
+    out = [dict(r) for r in rows]
+    for name, mz in marks.items():
+        col = name.replace(" ", "_")
+        mx = prior.to_x(np.asarray(mz, dtype=float)[None, :])[0]
+        for j, r in enumerate(out):
+            finite = bool(np.isfinite(mz[j]))
+            r[col] = float(mx[j]) if finite else float("nan")
+            r[f"{col}_quantile"] = float(np.mean(z[:, j] < mz[j])) if finite else float("nan")
+    return out
+
+
 def posterior_table(prior, z: np.ndarray) -> list[dict]:
     """``z (n, P)`` posterior draws in prior coordinates -> one row per parameter."""
     x = prior.to_x(z)

@@ -189,11 +189,17 @@ def write_report(result, settings, prior, obs, est, where: str):
         "![pairplot](figures/pairplot.png)",
         "",
     ]
-    lines += _table(
-        result.summary,
-        ["parameter", "median", "q05", "q95", "contraction", "identified"],
-        {"median": "{:.4g}", "q05": "{:.4g}", "q95": "{:.4g}", "contraction": "{:.2f}"},
-    )
+    marks = [c for c in ("gradient_fit", "truth") if result.summary and c in result.summary[0]]
+    cols = ["parameter", "median", "q05", "q95", "contraction", "identified"]
+    cols += [c for m in marks for c in (m, f"{m}_quantile")]
+    fmt = {"median": "{:.4g}", "q05": "{:.4g}", "q95": "{:.4g}", "contraction": "{:.2f}"}
+    fmt.update({c: ("{:.2f}" if c.endswith("_quantile") else "{:.4g}") for c in cols[6:]})
+    lines += _table(result.summary, cols, fmt)
+    if marks:
+        lines += [
+            "",
+            "`*_quantile`: the fraction of posterior draws below the marked value (near 0 or 1: in a tail).",
+        ]
     ident = [r["parameter"] for r in result.summary if r["identified"]]
     lines += ["", f"Identified (contraction >= 0.5): {', '.join(ident) if ident else 'none'}.", ""]
     for n in result.notes:

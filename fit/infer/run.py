@@ -265,9 +265,9 @@ def _posterior(run: InferRun, est, grad_z) -> tuple[list, np.ndarray]:
         observation=obs.x,
     )
     run.files["posterior_samples"] = out / "posterior_samples.npz"
-    summary = diagnostics.posterior_table(prior, z)
-    run.files["posterior_summary"] = write_csv(out / "posterior_summary.csv", summary)
     marks = {k: v for k, v in (("gradient fit", grad_z), ("truth", obs.truth_z)) if v is not None}
+    summary = diagnostics.mark_columns(diagnostics.posterior_table(prior, z), prior, z, marks)
+    run.files["posterior_summary"] = write_csv(out / "posterior_summary.csv", summary)
     run.files["pairplot"] = figures.pairplot(prior, z, out / "figures" / "pairplot.png", marks)
     return summary, z
 
