@@ -5,7 +5,6 @@ or a changed file is refused by name."""
 from __future__ import annotations
 
 import csv
-
 import json
 import pickle
 

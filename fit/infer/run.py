@@ -145,6 +145,7 @@ class InferRun:
     resume: bool = False
     timings: dict = field(default_factory=dict)  # seconds and rates; None where unmeasured (JSON null)
     notes: list = field(default_factory=list)
+    stored_before: dict = field(default_factory=dict)  # per store, the simulations it held at the start
     files: dict = field(default_factory=dict)
 
     def where(self) -> str:
@@ -158,10 +159,10 @@ class InferRun:
         return f"the Dask scheduler {address}".rstrip()
 
     def simulations(self, name: str, stream: int, n: int) -> dict:
-        """Simulations ``0..n-1`` of ``stream`` in ``NAME.npz`` (the stored ones reused on resume)."""
+        """Simulations ``0..n-1`` of ``stream`` in ``NAME.npz`` (the stored ones reused on resume;
+        how many were stored before: ``self.stored_before[name]``)."""
         store = SimulationStore(self.out / f"{name}.npz", {**self.key, "stream": stream})
-        if self.resume:
-            store.load()
+        self.stored_before[name] = store.load() if self.resume else 0
         return fill(
             store,
             self.spec,
@@ -208,22 +209,9 @@ def _prepare(settings: InferSettings, out: Path, resume: bool, overwrite: bool, 
 def _simulate_training(run: InferRun) -> dict:
     """The training simulations (stored ones reused, more added when the budget grew), timed."""
     n = run.settings.simulations
-    store = SimulationStore(run.out / "simulations.npz", {**run.key, "stream": TRAIN})
-    had = store.load() if run.resume else 0
     t0 = time.perf_counter()
-    train = fill(
-        store,
-        run.spec,
-        run.prior,
-        run.settings.seed,
-        TRAIN,
-        n,
-        run.workers,
-        run.progress,
-        scheduler=run.scheduler,
-        batch=run.settings.batch,
-    )
-    new = n - min(had, n)
+    train = run.simulations("simulations", TRAIN, n)
+    new = n - min(run.stored_before["simulations"], n)
     run.timings.update(
         simulations_run=new,
         simulate_s=time.perf_counter() - t0,
