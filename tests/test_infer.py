@@ -70,6 +70,11 @@ def test_calibration_coverage_of_the_gaussian_posterior(trained):
     for name in prior.names:
         cov = cal["parameters"][name]["coverage"]
         assert abs(cov["50%"] - 0.5) < 0.13 and abs(cov["90%"] - 0.9) < 0.08
+    # Holm's adjustment of the two KS p-values, from its definition: the smaller doubled, the larger kept
+    # (each capped at 1, and never below the smaller's adjusted value)
+    p = sorted((v["ks_pvalue"], v["ks_pvalue_holm"]) for v in cal["parameters"].values())
+    assert p[0][1] == pytest.approx(min(1.0, 2 * p[0][0]))
+    assert p[1][1] == pytest.approx(max(min(1.0, 2 * p[0][0]), min(1.0, p[1][0])))
     # data twice as noisy as trained on: the posterior is too narrow and covers less
     rng = np.random.default_rng(8)
     bad = diagnostics.calibration(

@@ -98,6 +98,13 @@ def calibration(names, rank: np.ndarray, n_samples: int) -> dict:
         }
         ks = stats.kstest((rank[:, j] + 0.5) / (n_samples + 1), "uniform")
         out["parameters"][name] = {"coverage": cov, "ks_pvalue": float(ks.pvalue), "ranks": rank[:, j].tolist()}
+    # one KS test per parameter: Holm's adjustment keeps the family's error rate at 0.05
+    from statsmodels.stats.multitest import multipletests
+
+    params = out["parameters"].values()
+    holm = multipletests([p["ks_pvalue"] for p in params], method="holm")[1] if names else []
+    for p, adjusted in zip(params, holm):
+        p["ks_pvalue_holm"] = float(adjusted)
     return out
 
 

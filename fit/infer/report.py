@@ -116,17 +116,25 @@ def _calibration(c: dict) -> list[str]:
             "draws each: per parameter the rank histogram (figure; uniform when calibrated), the empirical "
             "coverage of the central 50% and 90% intervals (a calibrated posterior gives "
             f"[{band[0.5][0]:.2f}, {band[0.5][1]:.2f}] and [{band[0.9][0]:.2f}, {band[0.9][1]:.2f}] with 95% "
-            "probability at this count) and a KS test of rank uniformity."
+            "probability at this count) and a KS test of rank uniformity (its p-value, and Holm's adjusted over "
+            "the parameters)."
         ),
         "",
         "![SBC rank histograms](figures/sbc_ranks.png)",
         "",
     ]
     rows = [
-        {"parameter": k, "cov50": v["coverage"]["50%"], "cov90": v["coverage"]["90%"], "ks": v["ks_pvalue"]}
+        {
+            "parameter": k,
+            "cov50": v["coverage"]["50%"],
+            "cov90": v["coverage"]["90%"],
+            "ks": v["ks_pvalue"],
+            "ks_holm": v.get("ks_pvalue_holm", float("nan")),
+        }
         for k, v in c["parameters"].items()
     ]
-    lines += _table(rows, ["parameter", "cov50", "cov90", "ks"], {"cov50": "{:.2f}", "cov90": "{:.2f}", "ks": "{:.3f}"})
+    fmt = {"cov50": "{:.2f}", "cov90": "{:.2f}", "ks": "{:.3f}", "ks_holm": "{:.3f}"}
+    lines += _table(rows, ["parameter", "cov50", "cov90", "ks", "ks_holm"], fmt)
     return [*lines, ""]
 
 
