@@ -48,8 +48,12 @@ def main(argv: list[str] | None = None) -> int:
         cpu = []
         for _ in range(args.repeats):
             got: dict = {}
+
+            def keep(i, x, _agents, _seconds, into=got):
+                into[i] = x
+
             c0 = time.process_time()
-            run_many(spec, jobs, 1, lambda i, x, _a, _s, into=got: into.__setitem__(i, x), batch=b)
+            run_many(spec, jobs, 1, keep, batch=b)
             cpu.append((time.process_time() - c0) / args.draws)
         summaries[b] = got
         print(
