@@ -1,8 +1,9 @@
 """The simulator of the inference: constants -> a population's walks -> summary statistics, stored as plain data.
 
 One simulation is a population of ``N`` agents walking ``K`` learning walks on the batched
-engine (:func:`neuroant.sim.walks.run_learning_walks`) with the constants ``x`` written into the
-model by ``neuroant fit``'s own :meth:`fit.params.FitParameters.to_config`, measured exactly
+engine (:func:`neuroant.sim.walks.run_learning_walks`) at the constants ``x``, mapped onto the
+model by ``neuroant fit``'s own :meth:`fit.params.FitParameters.assign` (several populations walk
+as one batch, each with its own constants: :func:`simulate_populations`), measured exactly
 (:func:`neuroant.analysis.measures.walk_table`: maximum distance, union area, tortuosity, scans,
 steps). Its summary statistics are, per walk ``k`` and statistic ``s``, the mean and s.d. (ddof 1)
 over the agents: ``x (K * S * M,)`` ordered walk, statistic, moment (``moments``: mean, and sd
@@ -104,7 +105,8 @@ def simulate_populations(spec: SimulatorSpec, xs: np.ndarray, pop_seeds: Sequenc
     enter as per-agent values (Learning-Vector constants ``(B,)``, the per-walk table ``(K, B)``).
     The engine is batch-invariant and these maps are elementwise, so each population's walks are
     those it walks alone, whatever it is batched with (a test checks it bit for bit); one batch
-    amortises the engine's per-step cost over the populations (about 5x cheaper at 16 x 8 agents).
+    amortises the engine's fixed cost per time step over the populations, until its slowest agent
+    ends (``python -m fit.infer.bench`` measures the gain).
     """
     import torch
 
