@@ -3,6 +3,7 @@ set simulated at known constants (``infer.truth``), as one summary vector with i
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -50,7 +51,13 @@ def _stat_arrays(targets, statistics, K: int, source) -> tuple[np.ndarray, np.nd
 
 def observe(settings: InferSettings, prior, model) -> Observation:
     """The observation of ``settings``: tracks, a targets file (default: the shipped one) or a
-    synthetic data set simulated at ``settings.truth``."""
+    synthetic data set simulated at ``settings.truth``; its summary holds ``settings.moments``."""
+    obs = _observe(settings, prior, model)
+    return dataclasses.replace(obs, x=select_moments(obs.x, settings.moments))
+
+
+def _observe(settings: InferSettings, prior, model) -> Observation:
+    """:func:`observe` with the full summary (mean and s.d. per walk and statistic)."""
     K = settings.walks
     if settings.truth:
         missing = sorted(set(prior.names) - set(settings.truth))
@@ -64,7 +71,7 @@ def observe(settings: InferSettings, prior, model) -> Observation:
         m, sd = x.reshape(K, len(statistics), 2)[..., 0], x.reshape(K, len(statistics), 2)[..., 1]
         field_values = {(k + 1, s): per_agent[k, j] for k in range(K) for j, s in enumerate(statistics)}
         return Observation(
-            select_moments(x, settings.moments),
+            x,
             np.stack([m - sd, m + sd], -1),
             statistics,
             "synthetic (infer.truth)",
@@ -87,21 +94,14 @@ def observe(settings: InferSettings, prior, model) -> Observation:
         counts = targets.n_ants or {}  # targets_from_tracks always counts the ants
         n_ants = {k: counts[k] for k in range(1, K + 1)}
         return Observation(
-            select_moments(x, settings.moments),
-            bands,
-            statistics,
-            str(settings.trajectories),
-            True,
-            field_values,
-            rows=rows,
-            n_ants=n_ants,
+            x, bands, statistics, str(settings.trajectories), True, field_values, rows=rows, n_ants=n_ants
         )
     from neuroant.analysis.targets import load_targets
 
     shipped = load_targets(settings.targets or None)
     statistics = tuple(settings.statistics) or tuple(shipped.statistics)
     x, bands = _stat_arrays(shipped, statistics, K, shipped.path)
-    return Observation(select_moments(x, settings.moments), bands, statistics, str(shipped.path), False)
+    return Observation(x, bands, statistics, str(shipped.path), False)
 
 
 def simulator_spec(settings: InferSettings, statistics, model, prior) -> SimulatorSpec:

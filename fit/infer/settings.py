@@ -39,6 +39,11 @@ class InferSettingsError(ConfigError):
     """An inference setting is unknown or out of range; the message names it."""
 
 
+def _split(value: Any) -> Any:
+    """A comma-separated string (a command-line flag) as a list of its non-empty items; else ``value``."""
+    return [v.strip() for v in value.split(",") if v.strip()] if isinstance(value, str) else value
+
+
 @dataclass(frozen=True)
 class EstimatorSettings:
     """``sbi.neural_nets.posterior_nn`` builder arguments and ``NPE.train`` arguments."""
@@ -151,13 +156,11 @@ class InferSettings:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < lo:
                 raise InferSettingsError(f"infer.{name} = {v!r} must be an integer >= {lo}")
-        if isinstance(self.params, str):
-            self.params = [p.strip() for p in self.params.split(",") if p.strip()]
+        self.params = _split(self.params)
         if not isinstance(self.params, list) or not self.params or not all(isinstance(p, str) for p in self.params):
             raise InferSettingsError(f"infer.params = {self.params!r} must be a non-empty list of parameter names")
         self._check_learning_curve()
-        if isinstance(self.moments, str):
-            self.moments = [m.strip() for m in self.moments.split(",") if m.strip()]
+        self.moments = _split(self.moments)
         ok = isinstance(self.moments, list) and self.moments and all(m in MOMENTS for m in self.moments)
         if not ok or len(set(self.moments)) != len(self.moments):
             raise InferSettingsError(

@@ -161,11 +161,12 @@ class RunOptions:
         config_path: str | Path | None,
         progress: bool,
         /,
+        **fields: Any,
     ) -> RunOptions:
         """The options every scripting call takes (``reproduce(...)``, ``run_ringtest(...)`` and their
         ``prepare``), named as those functions name them (``n_agents``, ``config_path``); the callers pass
-        them by position, in this order. ``workers``, ``scheduler`` and ``eye_factory`` keep their defaults
-        (a caller sets those by name, with :func:`dataclasses.replace`)."""
+        them by position, in this order, and any other field (``workers``, ``scheduler``,
+        ``eye_factory``) by name."""
         return cls(
             Path(out_dir),
             world=world,
@@ -176,6 +177,7 @@ class RunOptions:
             overwrite=overwrite,
             config=config_path,
             progress=progress,
+            **fields,
         )
 
 

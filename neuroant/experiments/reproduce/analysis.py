@@ -252,7 +252,7 @@ def _lean(recs, wind_rad: float) -> dict[str, float]:
     return {str(k + 1): float(np.mean(ms.downwind_lean_m(r, wind_rad))) for k, r in enumerate(recs)}
 
 
-def _vision(a: list[dict], b: list[dict], labels: tuple[str, str] = ("normal", "reduced")) -> dict[str, dict]:
+def _paired_measures(a: list[dict], b: list[dict], labels: tuple[str, str] = ("normal", "reduced")) -> dict[str, dict]:
     """The control's walks (``a``) against the preset's (``b``) per measure: the means, then a paired
     test on each agent's mean over the walks (same seed = same agent), Holm over the measures.
     ``labels`` name the two sides: normal and reduced vision for the paper's comparison, the two
@@ -332,11 +332,11 @@ def analyse(setup: Setup) -> dict:
         a = [r for r in walk_rows if r["preset"] == control.name]
         b = [r for r in walk_rows if r["preset"] == p.name]
         if "vision" in p.experiment.comparisons:
-            metrics["vision_comparison"] = _vision(a, b)
+            metrics["vision_comparison"] = _paired_measures(a, b)
         if "paired" in p.experiment.comparisons:
             metrics.setdefault("paired_comparisons", {})[p.name] = {
                 "control": control.name,
-                "measures": _vision(a, b, (control.name, p.name)),
+                "measures": _paired_measures(a, b, (control.name, p.name)),
             }
     metrics["audit"] = audit_metrics(walked, {n: setup.presets[n].model for n in walked})
     return {"metrics": metrics, "walk_rows": walk_rows, "homing_rows": homing_rows}

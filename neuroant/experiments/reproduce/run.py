@@ -18,7 +18,6 @@ trajectories and agents :mod:`.files`'.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import time
 from pathlib import Path
 from typing import Any
@@ -241,6 +240,17 @@ def reproduce(
 
     Returns the metrics dict (also in ``metrics.json``).
     """
-    opts = RunOptions.from_call(out_dir, world, n_agents, seed, quick, resume, overwrite, config_path, progress)
-    opts = dataclasses.replace(opts, workers=workers, scheduler=scheduler)
+    opts = RunOptions.from_call(
+        out_dir,
+        world,
+        n_agents,
+        seed,
+        quick,
+        resume,
+        overwrite,
+        config_path,
+        progress,
+        workers=workers,
+        scheduler=scheduler,
+    )
     return EXPERIMENT.run(opts, presets=presets, overrides=overrides, figures=figures)

@@ -51,7 +51,6 @@ rotations, margin), and for ``--quick`` reproduce's ``quick.toml`` then ``ringte
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -281,8 +280,9 @@ def prepare(
     conflict: ConflictSettings | str | Path | None = None,
 ) -> RingSetup:
     """:meth:`RingTest.prepare` with the inputs as arguments: the checked setup and its runner."""
-    opts = RunOptions.from_call(out_dir, world, n_agents, seed, quick, resume, overwrite, config_path, progress)
-    opts = dataclasses.replace(opts, eye_factory=eye_factory)
+    opts = RunOptions.from_call(
+        out_dir, world, n_agents, seed, quick, resume, overwrite, config_path, progress, eye_factory=eye_factory
+    )
     return EXPERIMENT.prepare(opts, rotations_deg=rotations_deg, margin=margin, conflict=conflict)
 
 
@@ -329,6 +329,18 @@ def run_ringtest(
 
     Returns the metrics (also in ``ringtest.json``).
     """
-    opts = RunOptions.from_call(out_dir, world, n_agents, seed, quick, resume, overwrite, config_path, progress)
-    opts = dataclasses.replace(opts, workers=workers, scheduler=scheduler, eye_factory=eye_factory)
+    opts = RunOptions.from_call(
+        out_dir,
+        world,
+        n_agents,
+        seed,
+        quick,
+        resume,
+        overwrite,
+        config_path,
+        progress,
+        workers=workers,
+        scheduler=scheduler,
+        eye_factory=eye_factory,
+    )
     return EXPERIMENT.run(opts, rotations_deg=rotations_deg, margin=margin, command=command, conflict=conflict)
